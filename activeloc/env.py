@@ -1,0 +1,356 @@
+"""``ActiveLocalizationEnv``: a batched TorchRL env over exact Bayesian histogram filters.
+
+The env is a thin shell: the math lives in :mod:`activeloc.sensors`, :mod:`activeloc.belief` and
+:mod:`activeloc.dynamics`; ``self`` holds the frozen parameters, the specs and the RNG, and every
+changing quantity lives in the tensordict.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from dataclasses import dataclass, fields
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from activeloc import belief as B
+from activeloc.dynamics import (
+    START_INITS,
+    TARGET_INITS,
+    TARGET_MOTIONS,
+    BrownianTargets,
+    move_robot,
+    sample_start,
+    sample_targets,
+)
+from activeloc.rewards import REWARDS, RewardInputs, make_reward
+from activeloc.sensors import SENSORS, make_sensor, wrap_angle
+
+__all__ = ["EnvParams", "ActiveLocalizationEnv", "belief_nbytes"]
+
+ESTIMATORS = ("argmax", "mean", "corner")
+# Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
+# temporaries; used to refuse grids that cannot fit before anything is allocated.
+_WORKING_COPIES = 3
+
+
+@dataclass(frozen=True)
+class EnvParams:
+    """Every setting of the problem; validated once, never changed (design card defaults)."""
+
+    num_targets: int = 4
+    sensor: str = "bearing"
+    area_size: float = 20.0
+    grid_size: int = 200
+    step_size: float = 0.5
+    max_steps: int = 50
+    noise_std: float | None = None  # None: the sensor's default (0.2 rad bearing, 1.0 range)
+    target_motion: str = "static"
+    target_motion_variance: float = 0.1  # per-step covariance variance * I (paper)
+    reward: str = "error"
+    target_init: str = "central"  # "central": uniform in [L/4, 3L/4]^2; "uniform": whole area
+    start_init: str = "ring"  # "ring" (authors' code), "center", "uniform"
+    estimator: str = "argmax"  # "argmax" cell centre, "mean" posterior mean, "corner" (authors')
+    predict: bool = False  # Bayes prediction (Gaussian blur) before each update, moving targets
+    measure_at_reset: bool = True  # the authors' code does not use the measurement at reset
+    clamp_robot: bool = True  # the authors' code lets the robot leave the area
+    terminate_error: float | None = None  # end early when the mean error < this (authors: 0.2)
+
+    def __post_init__(self):
+        def fail(name, allowed):
+            raise ValueError(f"{name} must be {allowed}, got {getattr(self, name)!r}")
+
+        if isinstance(self.num_targets, bool) or not isinstance(self.num_targets, int):
+            fail("num_targets", "an integer >= 1")
+        if self.num_targets < 1:
+            fail("num_targets", "an integer >= 1")
+        if isinstance(self.grid_size, bool) or not isinstance(self.grid_size, int):
+            fail("grid_size", "an integer >= 2")
+        if self.grid_size < 2:
+            fail("grid_size", "an integer >= 2")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
+            fail("max_steps", "an integer >= 1")
+        if self.max_steps < 1:
+            fail("max_steps", "an integer >= 1")
+        for name in ("area_size", "step_size"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                fail(name, "a finite number > 0")
+        if self.noise_std is not None and (
+            not isinstance(self.noise_std, (int, float))
+            or not math.isfinite(self.noise_std)
+            or self.noise_std <= 0
+        ):
+            fail("noise_std", "None (the sensor's default) or a finite number > 0")
+        if self.terminate_error is not None and (
+            not math.isfinite(self.terminate_error) or self.terminate_error <= 0
+        ):
+            fail("terminate_error", "None (never terminate early) or a finite number > 0")
+        choices = {
+            "sensor": SENSORS,
+            "target_motion": TARGET_MOTIONS,
+            "reward": REWARDS,
+            "target_init": TARGET_INITS,
+            "start_init": START_INITS,
+            "estimator": ESTIMATORS,
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                fail(name, f"one of {sorted(allowed)}")
+        if self.target_motion == "brownian":
+            BrownianTargets(self.target_motion_variance)  # validates the variance
+
+    @property
+    def sigma(self) -> float:
+        return self.noise_std if self.noise_std is not None else SENSORS[self.sensor].default_noise_std
+
+
+def belief_nbytes(batch_size, num_targets: int, grid_size: int) -> int:
+    """Bytes of one float32 belief tensor (*B, m, G, G)."""
+    return math.prod(batch_size) * num_targets * grid_size * grid_size * 4
+
+
+def _available_bytes(device: torch.device) -> int | None:
+    if device.type == "cuda":
+        return torch.cuda.mem_get_info(device)[0]
+    if device.type == "cpu" and hasattr(os, "sysconf"):
+        try:
+            return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            return None
+    return None
+
+
+class ActiveLocalizationEnv(EnvBase):
+    """A robot moves in [0, L]^2 and localizes ``m`` targets from noisy relative measurements.
+
+    Each step the robot moves ``step_size`` along the heading ``action``, the targets move (if
+    ``target_motion="brownian"``), the belief is optionally blurred (``predict=True``), a new
+    measurement of every target is taken from the new position and fused into one log histogram per
+    target; estimate, error and reward follow. The first measurement is taken at reset.
+
+    ======================  ==================  ==============================================
+    key                     shape               meaning / range
+    ======================  ==================  ==============================================
+    ``action``              (*B, 1)             heading in radians; any finite value (angles are
+                                                periodic, so it is wrapped to (-pi, pi]); NaN or
+                                                inf raise ``ValueError``. Spec: [-pi, pi]
+    ``robot_position``      (*B, 2)             p_t in [0, L]^2
+    ``measurement``         (*B, m)             bearings in (-pi, pi] or ranges (can be < 0)
+    ``target_estimate``     (*B, m, 2)          q_hat (argmax cell centre by default)
+    ``log_belief``          (*B, m, G, G)       max-normalized log histograms, <= 0, row=y col=x
+    ``target_position``     (*B, m, 2)          the truth (privileged: rewards, metrics, oracles)
+    ``localization_error``  (*B, m)             ||q_hat_i - q_i||
+    ``episode_step``        (*B, 1)             steps since reset (int64)
+    ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image
+    ``done`` etc.           (*B, 1)             ``truncated`` after ``max_steps``; ``terminated``
+                                                when the mean error < ``terminate_error``
+    ======================  ==================  ==============================================
+
+    Example::
+
+        env = ActiveLocalizationEnv(num_targets=2, sensor="range", grid_size=64, batch_size=(8,))
+        td = env.rollout(50)  # random headings
+        print(td["next", "localization_error"][:, -1].mean())
+
+    Args: the fields of :class:`EnvParams` as keywords, plus ``batch_size`` (default ``()``),
+    ``device``, ``seed`` and ``compile`` (``torch.compile`` the belief update; falls back to eager
+    with a warning where compiling is unavailable).
+    """
+
+    _param_names = tuple(f.name for f in fields(EnvParams))
+
+    def __init__(
+        self,
+        num_targets: int = 4,
+        sensor: str = "bearing",
+        *,
+        batch_size=(),
+        device="cpu",
+        seed: int | None = None,
+        compile: bool = False,
+        **kwargs,
+    ):
+        unknown = set(kwargs) - set(self._param_names)
+        if unknown:
+            raise TypeError(
+                f"unknown keyword(s) {sorted(unknown)}; allowed: {list(self._param_names)}"
+            )
+        self.params = EnvParams(num_targets=num_targets, sensor=sensor, **kwargs)
+        batch_size = torch.Size(batch_size)
+        device = torch.device(device)
+        super().__init__(device=device, batch_size=batch_size)
+        self._check_memory()
+        p = self.params
+        self.sensor = make_sensor(p.sensor)
+        self.motion = TARGET_MOTIONS[p.target_motion](
+            **({"variance": p.target_motion_variance} if p.target_motion == "brownian" else {})
+        )
+        self.reward_fn = make_reward(p.reward)
+        self._xs = B.cell_centers(p.grid_size, p.area_size, device=self.device)
+        self._ys = self._xs
+        self._measure_fn = B.measurement_step
+        if compile:
+            self._measure_fn = _compile_or_eager(B.measurement_step)
+        self._make_specs()
+        self.rng = torch.Generator(device=self.device)
+        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+
+    # ----------------------------------------------------------------------------------- set-up
+    def _check_memory(self):
+        p = self.params
+        need = _WORKING_COPIES * belief_nbytes(self.batch_size, p.num_targets, p.grid_size)
+        have = _available_bytes(self.device)
+        if have is not None and need > have:
+            raise ValueError(
+                f"grid_size={p.grid_size} with num_targets={p.num_targets} and "
+                f"batch_size={tuple(self.batch_size)} needs about {need / 2**30:.2f} GiB for the "
+                f"beliefs on {self.device}, but only {have / 2**30:.2f} GiB are free; lower "
+                f"grid_size, num_targets or batch_size"
+            )
+
+    def _make_specs(self):
+        p, b, dev = self.params, self.batch_size, self.device
+        m, G, L = p.num_targets, p.grid_size, p.area_size
+        if p.sensor == "bearing":
+            meas = Bounded(-math.pi, math.pi, shape=(*b, m), device=dev)
+        else:
+            meas = Unbounded(shape=(*b, m), device=dev)
+        pos = (
+            Bounded(0.0, L, shape=(*b, 2), device=dev)
+            if p.clamp_robot
+            else Unbounded(shape=(*b, 2), device=dev)
+        )
+        self.observation_spec = Composite(
+            robot_position=pos,
+            measurement=meas,
+            target_estimate=Bounded(0.0, L, shape=(*b, m, 2), device=dev),
+            log_belief=Unbounded(shape=(*b, m, G, G), device=dev),
+            target_position=Bounded(0.0, L, shape=(*b, m, 2), device=dev),
+            localization_error=Unbounded(shape=(*b, m), device=dev),
+            episode_step=Bounded(0, p.max_steps, shape=(*b, 1), dtype=torch.int64, device=dev),
+            shape=b,
+            device=dev,
+        )
+        self.action_spec = Bounded(-math.pi, math.pi, shape=(*b, 1), device=dev)
+        self.reward_spec = Unbounded(shape=(*b, 1), device=dev)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev),
+            terminated=Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev),
+            truncated=Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev),
+            shape=b,
+            device=dev,
+        )
+
+    def _set_seed(self, seed: int | None):
+        if seed is None:
+            seed = int(torch.empty((), dtype=torch.int64).random_())
+        self.rng.manual_seed(int(seed))
+
+    # ------------------------------------------------------------------------------- dynamics
+    def _observe(self, log_belief, robot, targets, z, need_image_mean):
+        p = self.params
+        return self._measure_fn(
+            log_belief, robot, z, self._xs, self._ys, self.sensor, p.sigma, p.area_size,
+            p.estimator, need_image_mean,
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        # TorchRL merges a partial reset ("_reset" mask) into the running state itself, keeping
+        # the other envs untouched; a fresh episode is drawn here for the whole batch.
+        p, b = self.params, self.batch_size
+        targets = sample_targets(b, p.num_targets, p.area_size, p.target_init, self.rng, self.device)
+        robot = sample_start(targets, p.area_size, p.start_init, self.rng)
+        z = self.sensor.measure(robot, targets, p.sigma, self.rng)
+        log_belief = B.uniform_log_belief(b, p.num_targets, p.grid_size, self.device)
+        if p.measure_at_reset:
+            log_belief, est, _ = self._observe(log_belief, robot, targets, z, False)
+        else:
+            est = B.estimate(log_belief, p.area_size, p.estimator)
+        false = torch.zeros((*b, 1), dtype=torch.bool, device=self.device)
+        return TensorDict(
+            {
+                "robot_position": robot,
+                "measurement": z,
+                "target_estimate": est,
+                "log_belief": log_belief,
+                "target_position": targets,
+                "localization_error": (est - targets).norm(dim=-1),
+                "episode_step": torch.zeros((*b, 1), dtype=torch.int64, device=self.device),
+                "done": false,
+                "terminated": false.clone(),
+                "truncated": false.clone(),
+            },
+            batch_size=b,
+            device=self.device,
+        )
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        p = self.params
+        action = tensordict.get("action")
+        if not torch.isfinite(action).all():
+            raise ValueError("action (heading, radians) must be finite; got NaN or inf")
+        heading = wrap_angle(action[..., 0])
+        robot = move_robot(
+            tensordict.get("robot_position"), heading, p.step_size,
+            p.area_size if p.clamp_robot else None,
+        )
+        targets = self.motion.step(tensordict.get("target_position"), p.area_size, self.rng)
+        log_belief = tensordict.get("log_belief")
+        if p.predict and self.motion.moving:
+            log_belief = B.predict(log_belief, self.motion.step_std, p.area_size)
+        z = self.sensor.measure(robot, targets, p.sigma, self.rng)
+        log_belief, est, img_mean = self._observe(
+            log_belief, robot, targets, z, self.reward_fn.needs_image_mean
+        )
+        error = (est - targets).norm(dim=-1)
+        reward = self.reward_fn(RewardInputs(error, log_belief, img_mean)).unsqueeze(-1)
+        t = tensordict.get("episode_step") + 1
+        truncated = t >= p.max_steps
+        if p.terminate_error is not None:
+            terminated = error.mean(-1, keepdim=True) < p.terminate_error
+        else:
+            terminated = torch.zeros_like(truncated)
+        return TensorDict(
+            {
+                "robot_position": robot,
+                "measurement": z,
+                "target_estimate": est,
+                "log_belief": log_belief,
+                "target_position": targets,
+                "localization_error": error,
+                "episode_step": t,
+                "reward": reward,
+                "done": truncated | terminated,
+                "terminated": terminated,
+                "truncated": truncated,
+            },
+            batch_size=tensordict.batch_size,
+            device=self.device,
+        )
+
+
+def _compile_or_eager(fn):
+    """``torch.compile(fn)``, falling back to ``fn`` (with a warning) if compiling fails."""
+    try:
+        compiled = torch.compile(fn, dynamic=False)
+    except Exception as err:  # no compiler backend on this platform
+        warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=3)
+        return fn
+    state = {"fn": compiled}
+
+    def call(*args):
+        try:
+            return state["fn"](*args)
+        except Exception as err:  # e.g. no C++ compiler for inductor at first call
+            if state["fn"] is fn:
+                raise
+            warnings.warn(f"torch.compile failed ({err}); using eager mode", stacklevel=3)
+            state["fn"] = fn
+            return fn(*args)
+
+    return call

@@ -1,0 +1,181 @@
+"""Sensor models: noisy measurements and their log-likelihood on the belief grid.
+
+Every function takes tensors with any leading batch shape ``*B`` and never mutates its inputs.
+A sensor model is a small object with a name, a default noise and four methods; adding a new
+modality (say bearing+range) means writing one more class and registering it in ``SENSORS``.
+
+Conventions (design card): bearing ``z = atan2(qy - py, qx - px) + e`` reported wrapped to
+``(-pi, pi]``; range ``z = ||q - p|| + e``; ``e ~ N(0, sigma^2)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+__all__ = [
+    "SensorModel",
+    "BearingSensor",
+    "RangeSensor",
+    "SENSORS",
+    "make_sensor",
+    "wrap_angle",
+]
+
+
+def wrap_angle(x: torch.Tensor) -> torch.Tensor:
+    """Wrap angles to ``(-pi, pi]``."""
+    # remainder maps to [0, 2 pi); -pi itself folds to +pi so the interval is half-open on the left.
+    y = torch.remainder(x + math.pi, 2 * math.pi) - math.pi
+    return torch.where(y <= -math.pi, y + 2 * math.pi, y)
+
+
+class SensorModel:
+    """Base class of a relative-measurement sensor.
+
+    Subclasses define :meth:`true_measurement` (the noiseless ``z(p, q)``), :meth:`residual`
+    (``z_v - z_hat`` with whatever periodicity the quantity has) and the Fisher information
+    geometry in :meth:`fisher_terms`.
+    """
+
+    name: str = "base"
+    default_noise_std: float = 1.0
+    periodic: bool = False
+
+    def true_measurement(self, robot: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        """Noiseless measurement from ``robot`` (*B, 2) to ``points`` (*B, n, 2) -> (*B, n)."""
+        raise NotImplementedError
+
+    def field(self, robot: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor) -> torch.Tensor:
+        """Noiseless measurement from ``robot`` (*B, 2) to every cell centre -> (*B, G, G).
+
+        ``xs`` / ``ys`` (G,) are the cell-centre coordinates of the columns / rows. The field does
+        not depend on the target, so one field serves all ``m`` targets' updates.
+        """
+        raise NotImplementedError
+
+    def residual(self, field: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``z_v - z_hat`` on the grid: field (*B, 1, G, G), z (*B, m, 1, 1) -> (*B, m, G, G)."""
+        return field - z
+
+    def finalize(self, z: torch.Tensor) -> torch.Tensor:
+        """Map a raw noisy measurement to its reported range (e.g. wrap a bearing)."""
+        return z
+
+    def measure(
+        self,
+        robot: torch.Tensor,
+        targets: torch.Tensor,
+        noise_std: float,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """Noisy measurements of ``targets`` (*B, m, 2) from ``robot`` (*B, 2) -> (*B, m)."""
+        z = self.true_measurement(robot, targets)
+        noise = torch.randn(z.shape, generator=generator, device=z.device, dtype=z.dtype)
+        return self.finalize(z + noise_std * noise)
+
+    def log_likelihood(
+        self,
+        robot: torch.Tensor,
+        z: torch.Tensor,
+        xs: torch.Tensor,
+        ys: torch.Tensor,
+        noise_std: float,
+    ) -> torch.Tensor:
+        """Gaussian log-likelihood (up to a constant) of every cell: -> (*B, m, G, G).
+
+        ``log f(z_hat | v) = -(r(v))^2 / (2 sigma^2)`` with ``r`` the residual (paper eq. for the
+        histogram update). Reference implementation; the env uses the fused kernel in
+        :mod:`activeloc.belief`.
+        """
+        f = self.field(robot, xs, ys).unsqueeze(-3)
+        r = self.residual(f, z[..., None, None])
+        return r.square().mul_(-0.5 / noise_std**2)
+
+    def fisher_terms(
+        self, robot: torch.Tensor, targets: torch.Tensor, noise_std: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-measurement Fisher weight ``w`` and direction angle ``phi`` -> two (*B, m).
+
+        One measurement adds ``w g g^T`` to a target's Fisher information, where ``g`` is the
+        unit gradient direction; for bearing ``g = (-sin phi, cos phi)`` and ``w = 1/(s^2 d^2)``,
+        for range ``g = (cos phi, sin phi)`` and ``w = 1/s^2`` (design card, Baselines).
+        Only ``phi`` modulo pi matters for ``g g^T``, so the same angle serves both.
+        """
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+def _bearing(robot: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    d = points - robot.unsqueeze(-2)
+    return torch.atan2(d[..., 1], d[..., 0])
+
+
+class BearingSensor(SensorModel):
+    """Bearing-only sensor (e.g. a directional antenna); radians."""
+
+    name = "bearing"
+    default_noise_std = 0.2
+    periodic = True
+
+    def true_measurement(self, robot, points):
+        return _bearing(robot, points)
+
+    def field(self, robot, xs, ys):
+        dx = xs - robot[..., 0:1]  # (*B, G): column offsets
+        dy = ys - robot[..., 1:2]  # (*B, G): row offsets
+        return torch.atan2(dy.unsqueeze(-1), dx.unsqueeze(-2))
+
+    def residual(self, field, z):
+        # The residual of a bearing is an angle: without the wrap, a target due west of the robot
+        # (phi near +-pi) would get two half-beliefs on opposite sides of the seam.
+        return wrap_angle(field - z)
+
+    def finalize(self, z):
+        return wrap_angle(z)
+
+    def fisher_terms(self, robot, targets, noise_std):
+        d = targets - robot.unsqueeze(-2)
+        dist2 = d.square().sum(-1)
+        phi = torch.atan2(d[..., 1], d[..., 0])
+        # The bearing gradient is perpendicular to the line of sight: rotating by 90 degrees
+        # does not change the pair products sin^2(phi_k - phi_l) used by the closed form.
+        return 1.0 / (noise_std**2 * dist2), phi
+
+
+class RangeSensor(SensorModel):
+    """Range-only sensor (e.g. signal strength or time of flight); area units."""
+
+    name = "range"
+    default_noise_std = 1.0
+
+    def true_measurement(self, robot, points):
+        return (points - robot.unsqueeze(-2)).norm(dim=-1)
+
+    def field(self, robot, xs, ys):
+        dx = xs - robot[..., 0:1]
+        dy = ys - robot[..., 1:2]
+        return torch.hypot(dy.unsqueeze(-1), dx.unsqueeze(-2))
+
+    def fisher_terms(self, robot, targets, noise_std):
+        d = targets - robot.unsqueeze(-2)
+        phi = torch.atan2(d[..., 1], d[..., 0])
+        return torch.full_like(phi, 1.0 / noise_std**2), phi
+
+
+SENSORS: dict[str, type[SensorModel]] = {"bearing": BearingSensor, "range": RangeSensor}
+
+
+def make_sensor(sensor: str | SensorModel) -> SensorModel:
+    """Return a sensor model from its name (``"bearing"`` / ``"range"``) or pass one through."""
+    if isinstance(sensor, SensorModel):
+        return sensor
+    try:
+        return SENSORS[sensor]()
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"sensor must be one of {sorted(SENSORS)} or a SensorModel instance, got {sensor!r}"
+        ) from None
