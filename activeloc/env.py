@@ -106,7 +106,9 @@ class EnvParams:
 
     @property
     def sigma(self) -> float:
-        return self.noise_std if self.noise_std is not None else SENSORS[self.sensor].default_noise_std
+        if self.noise_std is not None:
+            return self.noise_std
+        return SENSORS[self.sensor].default_noise_std
 
 
 def belief_nbytes(batch_size, num_targets: int, grid_size: int) -> int:
@@ -198,7 +200,7 @@ class ActiveLocalizationEnv(EnvBase):
             self._measure_fn = _compile_or_eager(B.measurement_step)
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
-        self.set_seed(seed if seed is not None else int(torch.empty((), dtype=torch.int64).random_()))
+        self.set_seed(seed)
 
     # ----------------------------------------------------------------------------------- set-up
     def _check_memory(self):
@@ -263,7 +265,9 @@ class ActiveLocalizationEnv(EnvBase):
         # TorchRL merges a partial reset ("_reset" mask) into the running state itself, keeping
         # the other envs untouched; a fresh episode is drawn here for the whole batch.
         p, b = self.params, self.batch_size
-        targets = sample_targets(b, p.num_targets, p.area_size, p.target_init, self.rng, self.device)
+        targets = sample_targets(
+            b, p.num_targets, p.area_size, p.target_init, self.rng, self.device
+        )
         robot = sample_start(targets, p.area_size, p.start_init, self.rng)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
         log_belief = B.uniform_log_belief(b, p.num_targets, p.grid_size, self.device)
