@@ -30,9 +30,13 @@ from activeloc.dynamics import (
 from activeloc.rewards import REWARDS, RewardInputs, make_reward
 from activeloc.sensors import SENSORS, make_sensor, wrap_angle
 
-__all__ = ["EnvParams", "ActiveLocalizationEnv", "belief_nbytes"]
+__all__ = ["EnvParams", "ActiveLocalizationEnv", "belief_nbytes", "AUTHORS_CONVENTIONS"]
 
 ESTIMATORS = ("argmax", "mean", "corner")
+# The authors' code differs from the design in three places; these keywords reproduce it so the
+# paper's rows can be compared like for like (their per-step target std 0.25 is not included:
+# we follow the paper's covariance 0.1 I).
+AUTHORS_CONVENTIONS = {"estimator": "corner", "measure_at_reset": False, "clamp_robot": False}
 # Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
 # temporaries; used to refuse grids that cannot fit before anything is allocated.
 _WORKING_COPIES = 3
