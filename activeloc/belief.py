@@ -141,20 +141,25 @@ def predict(log_belief: torch.Tensor, motion_std: float, area_size: float) -> to
     std_cells = motion_std * G / area_size
     k = gaussian_kernel1d(std_cells, device=log_belief.device)
     radius = k.numel() // 2
-    if radius >= G:  # reflect padding needs radius < G; so wide a blur flattens the grid anyway
-        k = k[radius - (G - 1) : radius + G]
-        k = k / k.sum()
-        radius = G - 1
     shape = log_belief.shape
     h = normalize(log_belief).exp().reshape(-1, 1, G, G)
     kx = k.view(1, 1, 1, -1)
-    h = torch.nn.functional.conv2d(
-        torch.nn.functional.pad(h, (radius, radius, 0, 0), mode="reflect"), kx
-    )
-    h = torch.nn.functional.conv2d(
-        torch.nn.functional.pad(h, (0, 0, radius, radius), mode="reflect"), kx.transpose(-1, -2)
-    )
+    h = torch.nn.functional.conv2d(_pad_mirror(h, radius, -1), kx)
+    h = torch.nn.functional.conv2d(_pad_mirror(h, radius, -2), kx.transpose(-1, -2))
     return normalize(h.clamp_min_(_TINY).log_().reshape(shape))
+
+
+def _pad_mirror(h: torch.Tensor, radius: int, dim: int) -> torch.Tensor:
+    """Pad ``radius`` cells on both sides of ``dim`` with mirror images about the outer edges.
+
+    The walls lie on the outer cell edges, so cell i has images at -1 - i, 2G - 1 - i, ...
+    (the grid extended with period 2G, any radius). torch's "reflect" mirrors about the edge
+    cells' centres instead and drops the edge cells' images: a belief at a wall loses mass there,
+    and a blur wider than the grid drifts it to the far wall.
+    """
+    n = h.shape[dim]
+    pos = torch.arange(-radius, n + radius, device=h.device).remainder(2 * n)
+    return h.index_select(dim, torch.where(pos < n, pos, 2 * n - 1 - pos))
 
 
 def measurement_step(
