@@ -399,3 +399,21 @@ def test_start_and_target_distributions():
     assert torch.equal(centre, torch.full((5, 2), L / 2))
     spread = make((2000,), grid_size=2, target_init="uniform").reset()["target_position"]
     assert (spread < L / 4).any() and (spread > 3 * L / 4).any()
+
+
+def test_authors_conventions_switch():
+    from activeloc.env import AUTHORS_CONVENTIONS
+
+    env = make(batch_size=(3,), grid_size=20, **AUTHORS_CONVENTIONS)
+    check_env_specs(env)
+    td = env.reset()
+    # No measurement at reset: the belief is still the uniform prior, and the corner estimate
+    # averages the lower-left corners of all (tied) cells: (L - L/G) / 2 on both axes.
+    assert torch.equal(td["log_belief"], torch.zeros_like(td["log_belief"]))
+    expected = (L - L / 20) / 2
+    assert torch.allclose(td["target_estimate"], torch.full_like(td["target_estimate"], expected))
+    # No clamp: a robot driven west for long enough leaves the area.
+    td["robot_position"] = torch.full_like(td["robot_position"], 0.2)
+    td["action"] = torch.full((3, 1), math.pi)
+    out = env.step(td)["next"]
+    assert (out["robot_position"][:, 0] < 0).all()
