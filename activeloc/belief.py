@@ -68,21 +68,24 @@ def filter_update(
     """Fused measurement update: ``normalize(log_belief + log f(z | v))`` -> (*B, m, G, G).
 
     ``field`` (*B, G, G) is the sensor's noiseless measurement from the robot to every cell (one
-    per env, shared by the targets), ``z`` (*B, m) the noisy measurements. Per target only the
-    residual is formed, so the largest temporary is one (*B, G, G) plane instead of a
-    (*B, m, G, G) block, and the input is left untouched (rollouts keep every step's belief).
+    per env, shared by the targets), ``z`` (*B, m) the noisy measurements. On the CPU the batch is
+    processed a few envs at a time (see :func:`measurement_step`), so the temporaries stay small;
+    the input is left untouched (rollouts keep every step's belief).
     """
-    scale = -0.5 / noise_std**2
-    out = torch.empty_like(log_belief)
-    for i in range(log_belief.shape[-3]):
-        r = sensor.residual(field, z[..., i, None, None]).square_()
-        torch.add(log_belief[..., i, :, :], r, alpha=scale, out=out[..., i, :, :])
-    return out.sub_(out.amax(dim=(-2, -1), keepdim=True))
+    lb, batch = _flat(log_belief, 3)
+    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
+    fields = field.expand(*batch, *field.shape[-2:]).reshape(n, *field.shape[-2:])
+    zs = z.expand(*batch, m).reshape(n, m)
+    chunks = _chunks(n, m * G * G, lb.device)
+    if len(chunks) == 1:
+        return _update(lb, fields, zs, sensor, noise_std)[0].view(log_belief.shape)
+    out = torch.empty(lb.shape, dtype=lb.dtype, device=lb.device)
+    for s in chunks:
+        out[s] = _update(lb[s], fields[s], zs[s], sensor, noise_std)[0]
+    return out.view(log_belief.shape)
 
 
-def estimate(
-    log_belief: torch.Tensor, area_size: float, method: str = "argmax"
-) -> torch.Tensor:
+def estimate(log_belief: torch.Tensor, area_size: float, method: str = "argmax") -> torch.Tensor:
     """Point estimate of every target -> (*B, m, 2) as (x, y).
 
     ``argmax``: centre of the most likely cell, first one in row-major order on ties (the paper).
@@ -92,10 +95,8 @@ def estimate(
     G = log_belief.shape[-1]
     cell = area_size / G
     if method == "argmax":
-        idx = log_belief.flatten(-2).argmax(-1)
-        row = torch.div(idx, G, rounding_mode="floor")
-        col = idx - row * G
-        return torch.stack((col, row), -1).to(log_belief.dtype).add_(0.5).mul_(cell)
+        row, col, _ = _argmax_cells(log_belief)
+        return _cell_centres(row, col, cell, log_belief.dtype)
     coords = torch.arange(G, device=log_belief.device, dtype=log_belief.dtype)
     if method == "mean":
         w = (log_belief - log_belief.amax(dim=(-2, -1), keepdim=True)).exp()
@@ -119,8 +120,14 @@ def belief_image(log_belief: torch.Tensor) -> torch.Tensor:
 
 def image_mean(log_belief: torch.Tensor) -> torch.Tensor:
     """Mean pixel intensity of :func:`belief_image` -> (*B,), without storing the image."""
-    img = log_belief.exp().sum(-3)
-    return img.mean(dim=(-2, -1)) / img.amax(dim=(-2, -1))
+    lb, batch = _flat(log_belief, 3)
+    chunks = _chunks(lb.shape[0], math.prod(lb.shape[1:]), lb.device)
+    if len(chunks) == 1:
+        return _image_mean(lb).view(batch)
+    out = torch.empty(lb.shape[0], dtype=lb.dtype, device=lb.device)
+    for s in chunks:
+        out[s] = _image_mean(lb[s])
+    return out.view(batch)
 
 
 def gaussian_kernel1d(std_cells: float, device=None) -> torch.Tensor:
@@ -176,10 +183,147 @@ def measurement_step(
 ):
     """The env's hot path: update with ``z`` (*B, m) taken at ``robot`` (*B, 2), then estimate.
 
-    Returns ``(log_belief (*B, m, G, G), estimate (*B, m, 2), image_mean (*B,) or None)``. A pure
-    function of tensors and static settings, so ``torch.compile`` can fuse it into a few passes.
+    Returns ``(log_belief (*B, m, G, G), estimate (*B, m, 2), image_mean (*B,) or None)``, the same
+    as :func:`filter_update`, :func:`estimate` and :func:`image_mean` in a row.
+
+    What made it fast on the CPU (``benchmarks/env_throughput.py``, G = 200, m = 4, B = 256):
+
+    - chunks of about 2**20 cells (:data:`_CHUNK_CELLS`, a few envs): the chunk's temporaries
+      stay in cache and the allocator hands the same blocks back for every chunk, instead of
+      full-size (B, m, G, G) temporaries that each fault in fresh pages (the old eager step was
+      slower than one NumPy env);
+    - the field (the atan2 / hypot over the grid) once per env, only the residual per target;
+    - ``exp`` after a clamp at log(tiny): torch's CPU exp is ~40x slower on inputs whose result
+      underflows, and most cells of a belief are far below -87 after a few steps;
+    - the argmax from the row maxima that the normalization needs anyway (torch's full-plane
+      argmax is an unvectorized pass).
+
+    The rest is the sensor's wrapped residual (remainder + where, ~10 ns a cell in eager torch)
+    and atan2 field. ``compile=True`` in the env runs :func:`_measure_chunk` through
+    ``torch.compile`` on the whole batch at once: inductor fuses it into a few passes per plane
+    (about 1.5x faster than eager here), and one call per step has fewer thread barriers than a
+    chunk loop, which matters on a loaded machine.
     """
-    field = sensor.field(robot, xs, ys)  # (*B, G, G), once per env
-    new = filter_update(log_belief, field, z, sensor, noise_std)
-    est = estimate(new, area_size, estimator)
-    return new, est, (image_mean(new) if need_image_mean else None)
+    return _run_chunks(
+        _measure_chunk,
+        None,
+        log_belief,
+        robot,
+        z,
+        xs,
+        ys,
+        sensor,
+        noise_std,
+        area_size,
+        estimator,
+        need_image_mean,
+    )
+
+
+# ------------------------------------------------------------------------------ hot-path helpers
+# Cells of one eager CPU chunk: 2**20 float32 cells = 4 MiB per temporary (about six envs at
+# m = 4, G = 200). Smaller chunks measured the same on one thread but add per-op overhead and
+# thread barriers. Accelerators take the whole batch in one call (launches are the cost there).
+_CHUNK_CELLS = 1 << 20
+_ESTIMATORS = ("argmax", "mean", "corner")
+
+
+def _chunks(n: int, cells_per_item: int, device: torch.device, budget=None) -> list[slice]:
+    """Slices of the leading dim of a flat batch of ``n`` items, ``budget`` cells or fewer each.
+
+    ``budget`` None means :data:`_CHUNK_CELLS`; a single item larger than it is its own chunk.
+    """
+    budget = _CHUNK_CELLS if budget is None else budget
+    if device.type != "cpu" or n * cells_per_item <= budget:
+        return [slice(0, n)]
+    step = max(1, int(budget) // max(1, cells_per_item))
+    return [slice(s, min(s + step, n)) for s in range(0, n, step)]
+
+
+def _flat(x: torch.Tensor, event_dims: int):
+    """``x`` (*B, ...) as (N, ...) with the ``event_dims`` trailing dims kept, and ``B``."""
+    batch = x.shape[: x.dim() - event_dims]
+    return x.reshape(-1, *x.shape[x.dim() - event_dims :]), batch
+
+
+def _argmax_cells(x: torch.Tensor):
+    """Row, column and value of each plane's first maximal cell (row-major): (..., G, G) -> (...).
+
+    Same answer as ``x.flatten(-2).argmax(-1)`` (NaN counts as the maximum in both), from one
+    vectorized pass for the row maxima plus work on a single row per plane.
+    """
+    row_max = x.amax(-1)  # (..., G)
+    peak, row = row_max.max(-1)  # first row holding the maximum
+    line = x.gather(-2, row[..., None, None].expand(*row.shape, 1, x.shape[-1]))  # (..., 1, G)
+    return row, line.squeeze(-2).argmax(-1), peak
+
+
+def _cell_centres(row: torch.Tensor, col: torch.Tensor, cell: float, dtype) -> torch.Tensor:
+    return torch.stack((col, row), -1).to(dtype).add_(0.5).mul_(cell)
+
+
+def _update(lb, field, z, sensor: SensorModel, noise_std: float):
+    """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors."""
+    r = sensor.residual(field.unsqueeze(-3), z[..., None, None])  # (n, m, G, G)
+    u = torch.add(lb, r.square(), alpha=-0.5 / noise_std**2)
+    row, col, peak = _argmax_cells(u)  # subtracting the max moves no cell past the maximum
+    return u.sub_(peak[..., None, None]), row, col
+
+
+def _image_mean(lb: torch.Tensor) -> torch.Tensor:
+    # Clamped at log(tiny): exp no longer underflows (see measurement_step) and the image, whose
+    # maximum is >= 1, changes by less than m G^2 * 1.2e-38.
+    floor = math.ceil(math.log(torch.finfo(lb.dtype).tiny))
+    img = lb.clamp_min(floor).exp_().sum(-3)
+    return img.mean(dim=(-2, -1)) / img.amax(dim=(-2, -1))
+
+
+def _measure_chunk(lb, robot, z, xs, ys, sensor, noise_std, area_size, estimator, need_image_mean):
+    """:func:`measurement_step` on a flat batch (n, m, G, G): pure, so it can be compiled."""
+    new, row, col = _update(lb, sensor.field(robot, xs, ys), z, sensor, noise_std)
+    if estimator == "argmax":
+        est = _cell_centres(row, col, area_size / lb.shape[-1], lb.dtype)
+    else:
+        est = estimate(new, area_size, estimator)
+    return new, est, (_image_mean(new) if need_image_mean else None)
+
+
+def _run_chunks(
+    chunk_fn,
+    chunk_cells,
+    log_belief,
+    robot,
+    z,
+    xs,
+    ys,
+    sensor,
+    noise_std,
+    area_size,
+    estimator,
+    need_image_mean,
+):
+    """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
+    applied to chunks of at most ``chunk_cells`` cells (None: :data:`_CHUNK_CELLS`)."""
+    if estimator not in _ESTIMATORS:
+        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
+    lb, batch = _flat(log_belief, 3)
+    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
+    robots = robot.expand(*batch, 2).reshape(n, 2)
+    zs = z.expand(*batch, m).reshape(n, m)
+    args = (xs, ys, sensor, noise_std, area_size, estimator, need_image_mean)
+    chunks = _chunks(n, m * G * G, lb.device, chunk_cells)
+    if len(chunks) == 1:
+        new, est, img = chunk_fn(lb, robots, zs, *args)
+    else:  # each chunk's result is copied out at once, so its blocks are reused by the next
+        new = torch.empty(lb.shape, dtype=lb.dtype, device=lb.device)
+        est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
+        img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
+        for s in chunks:
+            new[s], est[s], img_s = chunk_fn(lb[s], robots[s], zs[s], *args)
+            if img is not None:
+                img[s] = img_s
+    return (
+        new.view(log_belief.shape),
+        est.view(*batch, m, 2),
+        img.view(batch) if img is not None else None,
+    )

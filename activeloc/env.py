@@ -7,8 +7,10 @@ changing quantity lives in the tensordict.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
+import types
 import warnings
 from dataclasses import dataclass, fields
 
@@ -200,11 +202,30 @@ class ActiveLocalizationEnv(EnvBase):
         self._xs = B.cell_centers(p.grid_size, p.area_size, device=self.device)
         self._ys = self._xs
         self._measure_fn = B.measurement_step
-        if compile:
-            self._measure_fn = _compile_or_eager(B.measurement_step)
+        if compile:  # direct __init__ calls only: TorchRL routes compile= to .compile()
+            self.compile()
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
+
+    def compile(self, **kwargs):
+        """Use a ``torch.compile``d belief kernel; ``compile=True`` in the constructor lands here.
+
+        TorchRL's env metaclass takes the constructor's ``compile=`` for itself and calls this
+        method after ``__init__`` (TorchRL's own version would compile the whole
+        ``step_and_maybe_reset`` and leave ``step`` eager). Here the kernel
+        :func:`activeloc.belief._measure_chunk` is compiled and applied to the whole batch in
+        one call per step. Returns ``self``; :meth:`eager` undoes it.
+        """
+        if kwargs:
+            raise TypeError(f"compile() takes no options in this env, got {sorted(kwargs)}")
+        self._measure_fn = _compile_or_eager(B._measure_chunk, B.measurement_step)
+        return self
+
+    def eager(self):
+        """Go back to the eager belief kernel (the default); returns ``self``."""
+        self._measure_fn = B.measurement_step
+        return super().eager()
 
     # ----------------------------------------------------------------------------------- set-up
     def _check_memory(self):
@@ -342,23 +363,48 @@ class ActiveLocalizationEnv(EnvBase):
         )
 
 
-def _compile_or_eager(fn):
-    """``torch.compile(fn)``, falling back to ``fn`` (with a warning) if compiling fails."""
+def _own_code(fn):
+    """A copy of ``fn`` with a code object of its own.
+
+    Dynamo keeps compiled graphs, and its recompile limit (8), per code object; each env needs
+    two (reset without the image mean, step with it) for its shapes, so envs sharing one code
+    object would fall back to eager from the fifth env on.
+    """
+    return types.FunctionType(
+        fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__
+    )
+
+
+def _compile_or_eager(kernel, eager):
+    """``measurement_step`` with ``torch.compile(kernel)`` on the whole batch, else ``eager``.
+
+    Falls back to ``eager`` (with a warning) if compiling is unavailable or fails at the first
+    call. ``dynamic=False``: each env calls the kernel with one shape, and a static kernel is the
+    fastest. ``realize_opcount_threshold``: by default inductor inlines the long wrapped-residual
+    expression into every pass that reads the updated belief (max, normalize, argmax, image), so
+    the fmod of the wrap runs once per pass; realizing it once made the compiled CPU step ~1.5x
+    faster (benchmarks/env_throughput.py).
+    """
     try:
-        compiled = torch.compile(fn, dynamic=False)
+        import torch._inductor.config as inductor_config
+
+        options = {}
+        if hasattr(inductor_config, "realize_opcount_threshold"):
+            options["realize_opcount_threshold"] = 4
+        compiled = torch.compile(_own_code(kernel), dynamic=False, options=options)
     except Exception as err:  # no compiler backend on this platform
         warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=3)
-        return fn
-    state = {"fn": compiled}
+        return eager
+    state = {"fn": functools.partial(B._run_chunks, compiled, math.inf)}
 
     def call(*args):
         try:
             return state["fn"](*args)
         except Exception as err:  # e.g. no C++ compiler for inductor at first call
-            if state["fn"] is fn:
+            if state["fn"] is eager:
                 raise
             warnings.warn(f"torch.compile failed ({err}); using eager mode", stacklevel=3)
-            state["fn"] = fn
-            return fn(*args)
+            state["fn"] = eager
+            return eager(*args)
 
     return call
