@@ -223,18 +223,21 @@ def measurement_step(
 # ------------------------------------------------------------------------------ hot-path helpers
 # Cells of one eager CPU chunk: 2**20 float32 cells = 4 MiB per temporary (about six envs at
 # m = 4, G = 200). Smaller chunks measured the same on one thread but add per-op overhead and
-# thread barriers. Accelerators take the whole batch in one call (launches are the cost there).
+# thread barriers. Accelerators pay per launch instead, so their chunks only bound the
+# temporaries (2**28 cells = 1 GiB each).
 _CHUNK_CELLS = 1 << 20
+_DEVICE_CHUNK_CELLS = 1 << 28
 _ESTIMATORS = ("argmax", "mean", "corner")
 
 
 def _chunks(n: int, cells_per_item: int, device: torch.device, budget=None) -> list[slice]:
     """Slices of the leading dim of a flat batch of ``n`` items, ``budget`` cells or fewer each.
 
-    ``budget`` None means :data:`_CHUNK_CELLS`; a single item larger than it is its own chunk.
+    ``budget`` None means the device's default; an item larger than it is a chunk of its own.
     """
-    budget = _CHUNK_CELLS if budget is None else budget
-    if device.type != "cpu" or n * cells_per_item <= budget:
+    if budget is None:
+        budget = _CHUNK_CELLS if device.type == "cpu" else _DEVICE_CHUNK_CELLS
+    if n * cells_per_item <= budget:
         return [slice(0, n)]
     step = max(1, int(budget) // max(1, cells_per_item))
     return [slice(s, min(s + step, n)) for s in range(0, n, step)]
@@ -303,7 +306,7 @@ def _run_chunks(
     need_image_mean,
 ):
     """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
-    applied to chunks of at most ``chunk_cells`` cells (None: :data:`_CHUNK_CELLS`)."""
+    applied to chunks of at most ``chunk_cells`` cells (None: the device's default)."""
     if estimator not in _ESTIMATORS:
         raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
     lb, batch = _flat(log_belief, 3)
