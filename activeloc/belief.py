@@ -188,7 +188,7 @@ def measurement_step(
 
     What made it fast on the CPU (``benchmarks/env_throughput.py``, G = 200, m = 4, B = 256):
 
-    - chunks of about 2**20 cells (:data:`_CHUNK_CELLS`, a few envs): the chunk's temporaries
+    - chunks of about 2**18 cells (:data:`_CHUNK_CELLS`, an env or a few): the temporaries
       stay in cache and the allocator hands the same blocks back for every chunk, instead of
       full-size (B, m, G, G) temporaries that each fault in fresh pages (the old eager step was
       slower than one NumPy env);
@@ -221,11 +221,10 @@ def measurement_step(
 
 
 # ------------------------------------------------------------------------------ hot-path helpers
-# Cells of one eager CPU chunk: 2**20 float32 cells = 4 MiB per temporary (about six envs at
-# m = 4, G = 200). Smaller chunks measured the same on one thread but add per-op overhead and
-# thread barriers. Accelerators pay per launch instead, so their chunks only bound the
-# temporaries (2**28 cells = 1 GiB each).
-_CHUNK_CELLS = 1 << 20
+# Cells of one eager CPU chunk: 2**18 float32 cells = 1 MiB per temporary (one env at m = 4,
+# G = 200); on the loaded 2-core machine 2**20 was 30% slower. Accelerators pay per launch
+# instead, so their chunks only bound the temporaries (2**28 cells = 1 GiB each).
+_CHUNK_CELLS = 1 << 18
 _DEVICE_CHUNK_CELLS = 1 << 28
 _ESTIMATORS = ("argmax", "mean", "corner")
 
@@ -267,8 +266,9 @@ def _cell_centres(row: torch.Tensor, col: torch.Tensor, cell: float, dtype) -> t
 
 def _update(lb, field, z, sensor: SensorModel, noise_std: float):
     """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors."""
-    r = sensor.residual(field.unsqueeze(-3), z[..., None, None])  # (n, m, G, G)
-    u = torch.add(lb, r.square(), alpha=-0.5 / noise_std**2)
+    r = sensor.residual(field.unsqueeze(-3), z[..., None, None]).square_()  # (n, m, G, G)
+    same = (r.dtype, r.shape) == (lb.dtype, lb.shape)  # then in place: one temporary fewer
+    u = torch.add(lb, r, alpha=-0.5 / noise_std**2, out=r if same else None)
     row, col, peak = _argmax_cells(u)  # subtracting the max moves no cell past the maximum
     return u.sub_(peak[..., None, None]), row, col
 
