@@ -48,19 +48,18 @@ __all__ = [
 # measurement yet enough to keep det J > 0 (and 1/det finite) before two distinct bearings exist.
 DEFAULT_PRIOR = 1e-6
 
-# Angle from the line of sight to the measurement gradient, per sensor name.
-_GRADIENT_OFFSET = {"bearing": 0.5 * math.pi, "range": 0.0}
-
-
 def gradient_offset(sensor: SensorModel) -> float:
-    """Angle between the line of sight and the measurement gradient (bearing pi/2, range 0)."""
-    try:
-        return _GRADIENT_OFFSET[sensor.name]
-    except KeyError:
+    """Angle between the line of sight and the measurement gradient (bearing pi/2, range 0).
+
+    Read from the sensor's ``fisher_gradient_offset``, so a new sensor model brings its own.
+    """
+    offset = getattr(sensor, "fisher_gradient_offset", None)
+    if offset is None:
         raise ValueError(
-            f"sensor must be one of {sorted(_GRADIENT_OFFSET)} for Fisher information, "
-            f"got {sensor!r}"
-        ) from None
+            f"sensor {sensor!r} defines no fisher_gradient_offset, so its Fisher information is "
+            f"unknown; set it on the SensorModel subclass (bearing: pi/2, range: 0)"
+        )
+    return float(offset)
 
 
 def measurement_info(

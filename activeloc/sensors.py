@@ -42,6 +42,9 @@ class SensorModel:
     name: str = "base"
     default_noise_std: float = 1.0
     periodic: bool = False
+    # Angle from the line of sight to the gradient of the noiseless measurement w.r.t. the target
+    # position (used with ``fisher_terms`` by :mod:`activeloc.fisher`); None: unknown.
+    fisher_gradient_offset: float | None = None
 
     def true_measurement(self, robot: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """Noiseless measurement from ``robot`` (*B, 2) to ``points`` (*B, n, 2) -> (*B, n)."""
@@ -120,6 +123,7 @@ class BearingSensor(SensorModel):
     name = "bearing"
     default_noise_std = 0.2
     periodic = True
+    fisher_gradient_offset = 0.5 * math.pi  # perpendicular to the line of sight
 
     def true_measurement(self, robot, points):
         return _bearing(robot, points)
@@ -151,6 +155,7 @@ class RangeSensor(SensorModel):
 
     name = "range"
     default_noise_std = 1.0
+    fisher_gradient_offset = 0.0  # along the line of sight
 
     def true_measurement(self, robot, points):
         return (points - robot.unsqueeze(-2)).norm(dim=-1)

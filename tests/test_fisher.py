@@ -146,8 +146,15 @@ def test_unbatched_shapes_and_unknown_sensor():
     assert info.shape == (4, 3)
     assert fisher.det(info).shape == (4,)
 
-    class Other(RangeSensor):
-        name = "other"
+    class Renamed(RangeSensor):  # a subclass keeps its parent's gradient geometry
+        name = "renamed"
 
-    with pytest.raises(ValueError, match="sensor must be one of"):
-        fisher.measurement_info(Other(), torch.zeros(2), torch.ones(4, 2), sigma)
+    same = fisher.measurement_info(Renamed(), torch.zeros(2), torch.ones(4, 2), sigma)
+    assert torch.equal(same, info)
+
+    class Unknown(RangeSensor):
+        name = "unknown"
+        fisher_gradient_offset = None
+
+    with pytest.raises(ValueError, match="fisher_gradient_offset"):
+        fisher.measurement_info(Unknown(), torch.zeros(2), torch.ones(4, 2), sigma)
