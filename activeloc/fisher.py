@@ -25,8 +25,6 @@ Every function accepts any leading batch shape and never mutates its inputs.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from activeloc.sensors import SensorModel
