@@ -1,0 +1,283 @@
+"""TD3 checkpoints: atomic writes, safe loading, and the trained actor as an evaluation policy.
+
+A checkpoint is one ``torch.save`` file holding only tensors and plain Python containers, so it
+is read back with ``torch.load(weights_only=True)`` (no pickled code runs). The TD3 recipes
+write these keys:
+
+===============  ===============================================================================
+key              content
+===============  ===============================================================================
+``format``       ``"activeloc.td3"`` (and ``version``)
+``model``        :class:`~activeloc.models.ModelSpec` as a dict: rebuilds networks and observation
+``actor``        the actor's ``state_dict``
+``loss``         ``TD3Loss.state_dict()``: actor, twin critics and their target copies
+``optim``        ``{"actor": ..., "critic": ...}`` Adam states
+``exploration``  the exploration module's state (its annealed noise scale)
+``progress``     ``{"frames": int, "updates": int, ...}``
+``rng``          torch (CPU, CUDA) and training-env generator states
+``config``       the run's resolved config as a plain dict
+===============  ===============================================================================
+
+Example::
+
+    policy = load_actor("runs/td3_image-.../checkpoints/last.pt", env)  # td -> td with "action"
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+
+from activeloc.models import ModelSpec, make_actor
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "CheckpointError",
+    "save_checkpoint",
+    "load_checkpoint",
+    "DeployedActor",
+    "load_actor",
+    "training_state",
+    "restore_training_state",
+    "resume_config",
+]
+
+FORMAT = "activeloc.td3"
+VERSION = 1
+REQUIRED_KEYS = ("format", "version", "model", "actor")
+TRAINING_KEYS = ("loss", "optim", "exploration", "progress", "rng", "config")
+# Run-control fields a resumed run takes from the command line; the rest comes from the checkpoint.
+RESUME_OVERRIDABLE = ("device", "resume", "run_dir", "collector.total_frames", "logger", "eval")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that exists but cannot be used: corrupt, truncated, foreign or mismatched."""
+
+
+def save_checkpoint(state: dict, path) -> Path:
+    """Write ``state`` to ``path`` atomically: a kill mid-write leaves the previous file intact.
+
+    The bytes go to a temporary file in the same directory, are flushed to disk, and the file is
+    then renamed over ``path`` (``os.replace`` is atomic on POSIX and Windows).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            torch.save(state, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def load_checkpoint(path, map_location="cpu") -> dict:
+    """Read a TD3 checkpoint safely (``weights_only=True``) and check that it is one of ours.
+
+    Raises ``FileNotFoundError`` if ``path`` does not exist and :class:`CheckpointError` if it
+    cannot be read or lacks the expected keys.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (or is not a file)")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as err:  # truncated zip, random bytes, pickled code: all unusable
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} is corrupt or not a torch checkpoint: "
+            f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+        ) from err
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(
+            f"{str(path)!r} is not an activeloc TD3 checkpoint (expected format={FORMAT!r})"
+        )
+    missing = [k for k in REQUIRED_KEYS if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {str(path)!r} lacks the key(s) {missing}")
+    if state["version"] > VERSION:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} has version {state['version']}; this code reads <= {VERSION}"
+        )
+    return state
+
+
+class DeployedActor(TensorDictModuleBase):
+    """A trained actor that computes its own observation from the base env's keys.
+
+    Reads ``robot_position``, ``measurement``, ``target_estimate`` and ``log_belief`` (never
+    ``target_position``), applies the observation transform the actor was trained with
+    (:class:`~activeloc.transforms.BeliefImage` or
+    :class:`~activeloc.transforms.MultimodalObservation`), and writes ``action`` (*B, 1). So it
+    runs on a plain :class:`~activeloc.env.ActiveLocalizationEnv`, as planners do.
+    """
+
+    def __init__(self, spec: ModelSpec, actor):
+        super().__init__()
+        from activeloc.transforms import BeliefImage, MultimodalObservation
+
+        self.spec = spec
+        if spec.obs == "image":
+            self.observe = BeliefImage(
+                spec.image_size, dtype=spec.image_dtype, antialias=spec.antialias
+            )
+            self.in_keys = ["log_belief", "robot_position"]
+        else:
+            self.observe = MultimodalObservation(
+                spec.sensor,
+                spec.area_size,
+                normalize=spec.normalize,
+                bearing_encoding=spec.bearing_encoding,
+            )
+            self.in_keys = ["robot_position", "measurement", "target_estimate"]
+        self.out_keys = ["action"]
+        self.actor = actor
+
+    @torch.no_grad()
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        return self.actor(self.observe(td))
+
+
+def _check_env(spec: ModelSpec, env, path) -> None:
+    from activeloc.planners.base import env_params
+
+    p = env_params(env)
+    where = f"checkpoint {str(path)!r}"
+    if abs(p.area_size - spec.area_size) > 1e-9:
+        raise CheckpointError(
+            f"{where} was trained with area_size={spec.area_size}, the env has {p.area_size}"
+        )
+    if spec.obs == "multimodal":
+        if p.num_targets != spec.num_targets:
+            raise CheckpointError(
+                f"{where} is a multimodal actor for num_targets={spec.num_targets}; its input "
+                f"size is fixed, so it cannot run with num_targets={p.num_targets} (an image "
+                "actor can)"
+            )
+        if p.sensor != spec.sensor:
+            raise CheckpointError(
+                f"{where} was trained with sensor={spec.sensor!r}, the env has {p.sensor!r}"
+            )
+    elif p.sensor != spec.sensor:
+        warnings.warn(
+            f"{where} was trained with sensor={spec.sensor!r}; running it with {p.sensor!r}",
+            stacklevel=3,
+        )
+
+
+def load_actor(path, env, device=None) -> DeployedActor:
+    """The trained actor of a TD3 checkpoint as a policy for ``env`` (a base or transformed env).
+
+    The image actor runs for any number of targets and grid size (the image is always resized to
+    the trained S x S); the multimodal actor needs the trained ``num_targets`` and sensor.
+    """
+    device = torch.device(device) if device is not None else getattr(env, "device", None)
+    state = load_checkpoint(path, map_location=device or "cpu")
+    try:
+        spec = ModelSpec.from_dict(dict(state["model"]))
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"checkpoint {str(path)!r} has an invalid model spec: {err}") from err
+    _check_env(spec, env, path)
+    actor = make_actor(spec, device=device)
+    try:
+        actor.load_state_dict(state["actor"])
+    except RuntimeError as err:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r}: actor weights do not match its model spec: {err}"
+        ) from err
+    return DeployedActor(spec, actor.eval()).to(device)
+
+
+# ------------------------------------------------------------------------ training state
+def _rng_state(env) -> dict:
+    state = {"torch": torch.get_rng_state(), "env": env.base_env.rng.get_state()}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def training_state(
+    cfg, spec, actor, loss, optim_actor, optim_critic, exploration, env, progress: dict, logger
+) -> dict:
+    """Everything a resumed run needs, as tensors and plain containers (``weights_only`` safe)."""
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "model": spec.to_dict(),
+        "actor": actor.state_dict(),
+        "loss": loss.state_dict(),
+        "optim": {"actor": optim_actor.state_dict(), "critic": optim_critic.state_dict()},
+        "exploration": exploration.state_dict(),
+        "progress": dict(progress),
+        "rng": _rng_state(env),
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "history": logger.history,
+        "logger": {"wandb_id": logger.wandb_id()},
+    }
+
+
+def restore_training_state(state, loss, optim_actor, optim_critic, exploration, env) -> dict:
+    """Load a :func:`training_state` into freshly built objects; returns the progress dict."""
+    loss.load_state_dict(state["loss"])
+    optim_actor.load_state_dict(state["optim"]["actor"])
+    optim_critic.load_state_dict(state["optim"]["critic"])
+    exploration.load_state_dict(state["exploration"])
+    rng = state["rng"]
+    torch.set_rng_state(rng["torch"].cpu())
+    env.base_env.rng.set_state(rng["env"].cpu())
+    if "cuda" in rng and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([s.cpu() for s in rng["cuda"]])
+    return dict(state["progress"])
+
+
+def resume_config(cfg: DictConfig) -> tuple[DictConfig, dict | None]:
+    """With ``resume=PATH``: the checkpoint and its config, with run-control fields from ``cfg``.
+
+    Fields outside :data:`RESUME_OVERRIDABLE` that differ from the checkpoint's are ignored with
+    a warning (the networks and the env must match the saved weights).
+    """
+    if not cfg.resume:
+        return cfg, None
+    path = Path(cfg.resume)
+    state = load_checkpoint(path, map_location="cpu")
+    for key in TRAINING_KEYS:
+        if key not in state:
+            raise CheckpointError(f"{str(path)!r} holds no training state (no {key!r}) to resume")
+    saved = OmegaConf.create(state["config"])
+    ignored = [
+        k
+        for k in _flat_keys(saved) | _flat_keys(cfg)
+        if not any(k == o or k.startswith(o + ".") for o in RESUME_OVERRIDABLE)
+        and OmegaConf.select(saved, k) != OmegaConf.select(cfg, k)
+    ]
+    if ignored:
+        warnings.warn(
+            f"resume: keeping the checkpoint's values of {sorted(ignored)}, not the command line's",
+            stacklevel=2,
+        )
+    merged = saved.copy()
+    OmegaConf.set_struct(merged, False)
+    for key in RESUME_OVERRIDABLE:
+        OmegaConf.update(merged, key, OmegaConf.select(cfg, key), merge=False)
+    if path.parent.name == "checkpoints" and not cfg.run_dir:
+        merged.run_dir = str(path.parent.parent)
+    OmegaConf.set_struct(merged, True)
+    return merged, state
+
+
+def _flat_keys(cfg, prefix="") -> set:
+    out = set()
+    for k, v in cfg.items():
+        key = f"{prefix}{k}"
+        out |= _flat_keys(v, key + ".") if isinstance(v, DictConfig) else {key}
+    return out

@@ -1,0 +1,295 @@
+"""Actor and twin-critic networks for TD3 on the belief image or the multimodal vector.
+
+=============  ==========================================  ===================================
+obs            actor reads                                 critic reads
+=============  ==========================================  ===================================
+``image``      ``belief_image`` (*B, 1, S, S), uint8 or     the same, plus ``action`` (*B, 1)
+               float, and ``robot_position`` (*B, 2)
+``multimodal`` ``observation`` (*B, D)                     ``observation`` and ``action``
+=============  ==========================================  ===================================
+
+The image path follows the paper: an encoder (ResNet-34, random init, one input channel, or a
+small CNN, the CPU default) and three fully connected layers give a 128-d latent ``l_t``, which is
+concatenated with the robot position ``p_t`` (scaled by 1 / L) into the state ``s_t = (p_t, l_t)``;
+an MLP (256, 256) head follows. The actor's head ends in a tanh (TorchRL's ``TanhModule``):
+``heading = wrap(k pi tanh(u))`` with ``k = heading_scale``. ``k = 1`` is the paper's
+``pi tanh(u)``. Headings are periodic but a tanh is not: with ``k = 1`` the seam at +-pi sits
+where the tanh saturates, and an actor whose critic prefers "west" is pushed into saturation
+and stays there (a CPU run's image actor ended at a constant -pi). With ``k = 2`` every heading
+is reached with ``|tanh(u)| <= 1/2`` and the seam is crossed smoothly; the output is wrapped
+back to (-pi, pi].
+
+Example::
+
+    spec = ModelSpec(obs="image", image_size=32, num_targets=2)
+    actor = make_actor(spec)     # td -> td with "action"
+    critic = make_critic(spec)   # td -> td with "state_action_value"
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import MLP, TanhModule, ValueOperator
+
+__all__ = [
+    "OBS_KINDS",
+    "ENCODERS",
+    "ModelSpec",
+    "SmallCNN",
+    "ResNet34Trunk",
+    "ImageStateEncoder",
+    "make_actor",
+    "make_critic",
+    "heading_spec",
+    "tanh_spec",
+    "WrapHeading",
+]
+
+OBS_KINDS = ("image", "multimodal")
+ENCODERS = ("small_cnn", "resnet34")
+IMAGE_DTYPES = ("uint8", "float32")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Everything needed to rebuild the networks and their observation (saved in checkpoints)."""
+
+    obs: str = "image"
+    encoder: str = "small_cnn"  # image only: "small_cnn" (CPU) or "resnet34" (paper)
+    image_size: int = 32  # S of the S x S belief image
+    image_dtype: str = "uint8"  # how the env writes the image (uint8 is 4x smaller in replay)
+    antialias: bool = True  # antialiased resize of the G x G image (see BeliefImage)
+    latent_dim: int = 128  # c of the paper's latent l_t
+    encoder_hidden: tuple = (256, 256)  # the two hidden layers of the three FC layers
+    hidden: tuple = (256, 256)  # actor / critic MLP heads
+    heading_scale: float = 1.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
+    area_size: float = 20.0  # L: positions are fed as p / L
+    sensor: str = "bearing"
+    num_targets: int = 2  # the multimodal vector's size depends on it; the image does not
+    normalize: bool = True  # multimodal: scale positions and measurements (MultimodalObservation)
+    bearing_encoding: str = "cossin"  # multimodal: bearings as (cos, sin) or raw angles
+
+    def __post_init__(self):
+        object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
+        def fail(name, allowed):
+            raise ValueError(f"model.{name} must be {allowed}, got {getattr(self, name)!r}")
+
+        if self.obs not in OBS_KINDS:
+            fail("obs", f"one of {list(OBS_KINDS)}")
+        if self.encoder not in ENCODERS:
+            fail("encoder", f"one of {list(ENCODERS)}")
+        if self.image_dtype not in IMAGE_DTYPES:
+            fail("image_dtype", f"one of {list(IMAGE_DTYPES)}")
+        for name, low in (("image_size", 8), ("latent_dim", 1), ("num_targets", 1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                fail(name, f"an integer >= {low}")
+        if self.encoder == "resnet34" and self.image_size < 32:
+            fail("image_size", "an integer >= 32 for the resnet34 encoder (it downsamples 32x)")
+        for name in ("encoder_hidden", "hidden"):
+            if not getattr(self, name) or min(getattr(self, name)) < 1:
+                fail(name, "a non-empty list of positive layer widths")
+        if not math.isfinite(self.area_size) or self.area_size <= 0:
+            fail("area_size", "a finite number > 0")
+        if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
+            fail("heading_scale", "a number in [1, 4]")
+
+    @property
+    def obs_keys(self) -> list[str]:
+        """The tensordict keys the actor reads (the critic reads these plus ``action``)."""
+        return ["belief_image", "robot_position"] if self.obs == "image" else ["observation"]
+
+    def observation_size(self) -> int:
+        """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings."""
+        per_target = 4 if (self.sensor == "bearing" and self.bearing_encoding == "cossin") else 3
+        return 2 + per_target * self.num_targets
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["encoder_hidden"], d["hidden"] = list(self.encoder_hidden), list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> ModelSpec:
+        known = {f.name for f in fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(
+                f"unknown model spec field(s) {sorted(unknown)}; known: {sorted(known)}"
+            )
+        return cls(**d)
+
+
+def heading_spec(device=None) -> Bounded:
+    """The env's action spec, unbatched: one heading in [-pi, pi]."""
+    return Bounded(-math.pi, math.pi, shape=(1,), device=device)
+
+
+def tanh_spec(spec: ModelSpec, device=None) -> Bounded:
+    """Range of the actor's tanh before wrapping, [-k pi, k pi]; also the noise clamp range."""
+    k = float(spec.heading_scale)
+    return Bounded(-k * math.pi, k * math.pi, shape=(1,), device=device)
+
+
+class WrapHeading(nn.Module):
+    """``action`` -> wrapped to (-pi, pi]; the gradient passes through unchanged."""
+
+    def forward(self, action: torch.Tensor) -> torch.Tensor:
+        from activeloc.sensors import wrap_angle
+
+        return wrap_angle(action)
+
+
+def _flat_images(image: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
+    """(*B, 1, S, S) uint8 or float -> (N, 1, S, S) float in [0, 1], plus *B."""
+    lead = image.shape[:-3]
+    x = image.reshape(-1, *image.shape[-3:])
+    if not x.dtype.is_floating_point:
+        x = x.float().div_(255.0)
+    return x, lead
+
+
+class SmallCNN(nn.Module):
+    """Three stride-2 3x3 convolutions: (N, 1, S, S) -> (N, 32 * ceil(S / 8)^2) features.
+
+    Cheap enough for a 2-core CPU at S = 32..64, where ResNet-34 is not.
+    """
+
+    def __init__(self, image_size: int, channels=(16, 32, 32)):
+        super().__init__()
+        layers, c_in, s = [], 1, image_size
+        for c in channels:
+            layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.ReLU()]
+            c_in, s = c, (s + 1) // 2
+        self.net = nn.Sequential(*layers, nn.Flatten())
+        self.out_features = c_in * s * s
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class ResNet34Trunk(nn.Module):
+    """torchvision ResNet-34, random init, one input channel, classifier removed -> (N, 512).
+
+    Batch norm is replaced by group norm: TorchRL's TD3 loss evaluates the twin critics with
+    ``vmap`` over stacked parameters, where batch norm's in-place running statistics cannot be
+    updated, and batch statistics of replay samples drift as the buffer fills anyway.
+    """
+
+    def __init__(self, groups: int = 32):
+        super().__init__()
+        from torchvision.models import resnet34
+
+        net = resnet34(weights=None, norm_layer=lambda c: nn.GroupNorm(min(groups, c), c))
+        net.conv1 = nn.Conv2d(1, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        net.fc = nn.Identity()
+        self.net = net
+        self.out_features = 512
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class ImageStateEncoder(nn.Module):
+    """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t)."""
+
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.trunk = ResNet34Trunk() if spec.encoder == "resnet34" else SmallCNN(spec.image_size)
+        # The paper's three fully connected layers to the latent; the final LayerNorm + tanh
+        # keeps the latent on a fixed scale next to p / L in [0, 1] (as in DrQ / SAC-AE).
+        self.fc = nn.Sequential(
+            MLP(
+                in_features=self.trunk.out_features,
+                out_features=spec.latent_dim,
+                num_cells=list(spec.encoder_hidden),
+                activation_class=nn.ReLU,
+            ),
+            nn.LayerNorm(spec.latent_dim),
+            nn.Tanh(),
+        )
+        self.area_size = spec.area_size
+        self.out_features = 2 + spec.latent_dim
+
+    def forward(self, image: torch.Tensor, position: torch.Tensor) -> torch.Tensor:
+        x, lead = _flat_images(image)
+        latent = self.fc(self.trunk(x)).reshape(*lead, -1)  # (*B, c)
+        return torch.cat((position / self.area_size, latent), -1)
+
+
+def _action_features(action: torch.Tensor) -> torch.Tensor:
+    """Heading (*B, 1) -> (cos, sin) (*B, 2): headings pi and -pi are the same move."""
+    return torch.cat((torch.cos(action), torch.sin(action)), -1)
+
+
+class ImageActorNet(nn.Module):
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.encoder = ImageStateEncoder(spec)
+        self.head = MLP(
+            in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, image, position):
+        return self.head(self.encoder(image, position))  # (*B, 1), pre-tanh
+
+
+class ImageCriticNet(nn.Module):
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.encoder = ImageStateEncoder(spec)
+        self.head = MLP(
+            in_features=self.encoder.out_features + 2, out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, image, position, action):
+        state = self.encoder(image, position)
+        return self.head(torch.cat((state, _action_features(action)), -1))  # (*B, 1)
+
+
+class VectorActorNet(nn.Module):
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.head = MLP(
+            in_features=spec.observation_size(), out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, observation):
+        return self.head(observation)
+
+
+class VectorCriticNet(nn.Module):
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.head = MLP(
+            in_features=spec.observation_size() + 2, out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, observation, action):
+        return self.head(torch.cat((observation, _action_features(action)), -1))
+
+
+def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
+    """Deterministic actor ``td -> td`` writing ``action`` = wrap(k pi tanh(net(obs))) (*B, 1)."""
+    net = ImageActorNet(spec) if spec.obs == "image" else VectorActorNet(spec)
+    parts = [
+        TensorDictModule(net.to(device), in_keys=spec.obs_keys, out_keys=["param"]),
+        TanhModule(in_keys=["param"], out_keys=["action"], spec=tanh_spec(spec, device)),
+    ]
+    if spec.heading_scale > 1:
+        parts.append(TensorDictModule(WrapHeading(), in_keys=["action"], out_keys=["action"]))
+    return TensorDictSequential(*parts)
+
+
+def make_critic(spec: ModelSpec, device=None) -> ValueOperator:
+    """One critic ``td -> td`` writing ``state_action_value`` (*B, 1); TD3Loss makes the twin."""
+    net = ImageCriticNet(spec) if spec.obs == "image" else VectorCriticNet(spec)
+    return ValueOperator(net.to(device), in_keys=[*spec.obs_keys, "action"])

@@ -1,0 +1,521 @@
+"""Building blocks of the TD3 recipes (``recipes/td3_*.py``): ``make_*`` factories and helpers.
+
+The recipes read top to bottom (config -> logger -> env -> model -> loss -> collector -> buffer ->
+optimizer -> loop); everything reusable lives here, assembled from TorchRL parts: ``TD3Loss``,
+``SoftUpdate``, ``AdditiveGaussianModule``, ``Collector``, ``TensorDictReplayBuffer`` over a
+``LazyTensorStorage``, and TorchRL's ``WandbLogger`` / ``CSVLogger``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import SoftUpdate, TD3Loss
+
+from activeloc.env import EnvParams
+from activeloc.models import ModelSpec, WrapHeading, tanh_spec
+from activeloc.transforms import make_env
+
+__all__ = [
+    "ConfigError",
+    "validate_config",
+    "resolve_device",
+    "make_run_dir",
+    "RunLogger",
+    "make_logger",
+    "env_kwargs",
+    "make_train_env",
+    "make_model_spec",
+    "make_td3_loss",
+    "make_exploration",
+    "make_collector",
+    "make_replay_buffer",
+    "make_optimizers",
+    "to_transitions",
+    "td3_update",
+    "Evaluator",
+    "final_evaluation",
+    "plot_history",
+]
+
+LOGGER_BACKENDS = ("wandb", "csv")
+WANDB_MODES = ("offline", "online", "disabled")
+LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
+TRAIN_EVAL_SEED_OFFSET = 10_000  # periodic evaluation episodes differ from the final ones
+
+
+class ConfigError(ValueError):
+    """A config value outside its allowed range; the message names the field."""
+
+
+# ------------------------------------------------------------------------------ configuration
+def _check(cfg, key: str, kind=float, low=None, high=None, low_open=False, choices=None):
+    """Return ``cfg.<key>`` if it is of ``kind`` within [low, high] (or in ``choices``)."""
+    value = OmegaConf.select(cfg, key)
+    if choices is not None:
+        if value not in choices:
+            raise ConfigError(f"{key} must be one of {list(choices)}, got {value!r}")
+        return value
+    is_num = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind is int:
+        ok, what = is_num and isinstance(value, int), "an integer"
+    else:
+        ok, what = is_num and math.isfinite(value), "a finite number"
+    ok = ok and (low is None or (value > low if low_open else value >= low))
+    ok = ok and (high is None or value <= high)
+    if not ok:
+        bounds = []
+        if low is not None:
+            bounds.append(f"{'>' if low_open else '>='} {low}")
+        if high is not None:
+            bounds.append(f"<= {high}")
+        limits = " and ".join(bounds)
+        raise ConfigError(f"{key} must be {what}{' ' + limits if limits else ''}, got {value!r}")
+    return value
+
+
+def validate_config(cfg: DictConfig, obs: str) -> None:
+    """Reject out-of-range values with a message naming the field and what is allowed."""
+    from activeloc.planners import PLANNERS
+
+    if cfg.model.obs != obs:
+        raise ConfigError(f"model.obs must be {obs!r} for this recipe, got {cfg.model.obs!r}")
+    _check(cfg, "seed", int, 0)
+    if cfg.num_threads is not None:
+        _check(cfg, "num_threads", int, 1)
+    try:
+        EnvParams(**env_kwargs(cfg))
+    except (TypeError, ValueError) as err:
+        raise ConfigError(f"env: {err}") from err
+    try:
+        make_model_spec(cfg)
+    except (TypeError, ValueError) as err:
+        raise ConfigError(str(err)) from err
+    n_envs = _check(cfg, "env.num_envs", int, 1)
+    fpb = _check(cfg, "collector.frames_per_batch", int, n_envs)
+    if fpb % n_envs:
+        raise ConfigError(
+            f"collector.frames_per_batch ({fpb}) must be a multiple of env.num_envs ({n_envs})"
+        )
+    total = _check(cfg, "collector.total_frames", int, 1)
+    if total < fpb:
+        raise ConfigError(
+            f"collector.total_frames ({total}) must be >= collector.frames_per_batch ({fpb})"
+        )
+    _check(cfg, "collector.init_random_frames", int, 0)
+    batch = _check(cfg, "optim.batch_size", int, 1)
+    size = _check(cfg, "replay_buffer.size", int, 1)
+    if size < batch:
+        raise ConfigError(f"replay_buffer.size ({size}) must be >= optim.batch_size ({batch})")
+    _check(cfg, "optim.learning_starts", int, 0)
+    for key in ("optim.lr_actor", "optim.lr_critic", "optim.utd_ratio"):
+        _check(cfg, key, float, 0, low_open=True)
+    _check(cfg, "optim.gamma", float, 0, 1, low_open=True)
+    _check(cfg, "optim.weight_decay", float, 0)
+    _check(cfg, "optim.target_update_polyak", float, 0, 1)
+    _check(cfg, "optim.policy_update_delay", int, 1)
+    _check(cfg, "optim.policy_noise", float, 0)
+    _check(cfg, "optim.noise_clip", float, 0)
+    _check(cfg, "optim.loss_function", choices=LOSS_FUNCTIONS)
+    _check(cfg, "exploration.std", float, 0)
+    _check(cfg, "exploration.final_scale", float, 0, 1)
+    _check(cfg, "exploration.annealing_frames", int, 1)
+    _check(cfg, "eval.every_frames", int, 1)
+    _check(cfg, "eval.episodes", int, 1)
+    _check(cfg, "eval.final_episodes", int, 0)
+    _check(cfg, "eval.seed", int, 0)
+    for name in cfg.eval.baselines:
+        if name not in PLANNERS:
+            raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
+    _check(cfg, "checkpoint.every_frames", int, 1)
+    for name in cfg.logger.backends:
+        if name not in LOGGER_BACKENDS:
+            raise ConfigError(
+                f"logger.backends entries must be in {list(LOGGER_BACKENDS)}, got {name!r}"
+            )
+    _check(cfg, "logger.wandb_mode", choices=WANDB_MODES)
+
+
+def resolve_device(name) -> torch.device:
+    """``None`` / ``"auto"``: CUDA when available, else CPU; otherwise the named device."""
+    if name in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ConfigError(f"device must be null, auto, cpu or cuda[:N], got {name!r}") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device={name!r} was requested but CUDA is not available")
+    return device
+
+
+def env_kwargs(cfg: DictConfig) -> dict:
+    """The :class:`EnvParams` keywords of ``cfg.env`` (its named fields plus ``env.extra``)."""
+    env = OmegaConf.to_container(cfg.env, resolve=True)
+    extra = env.pop("extra", None) or {}
+    env.pop("num_envs", None)
+    clash = set(extra) & set(env)
+    if clash:
+        raise ConfigError(f"env.extra repeats named env fields {sorted(clash)}; set them directly")
+    return {**env, **extra}
+
+
+def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
+    """``cfg.run_dir`` or ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, created with its sub-folders."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path("runs") / f"{recipe}-{stamp}"
+    for sub in ("checkpoints", "plots"):
+        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    return run_dir
+
+
+# ----------------------------------------------------------------------------------- logging
+class RunLogger:
+    """Fans scalars out to TorchRL loggers and keeps a history for checkpoints and plots."""
+
+    def __init__(self, loggers: dict, history: dict | None = None):
+        self.loggers = loggers  # backend name -> torchrl Logger
+        self.history = history if history is not None else {}  # name -> [[step, value], ...]
+
+    def log(self, metrics: dict, step: int) -> None:
+        for name, value in metrics.items():
+            value = float(value)
+            self.history.setdefault(name, []).append([int(step), value])
+            for logger in self.loggers.values():
+                logger.log_scalar(name, value, step=step)
+
+    def log_image(self, name: str, path: Path, step: int) -> None:
+        """Images go to wandb; the PNG file on disk is the CSV backend's copy."""
+        if "wandb" in self.loggers:
+            import wandb
+
+            self.loggers["wandb"].experiment.log({name: wandb.Image(str(path))}, step=step)
+
+    def wandb_id(self) -> str | None:
+        w = self.loggers.get("wandb")
+        return getattr(w.experiment, "id", None) if w is not None else None
+
+    def close(self) -> None:
+        if "wandb" in self.loggers:
+            self.loggers["wandb"].experiment.finish()
+
+
+def make_logger(cfg: DictConfig, run_dir: Path, resume_state: dict | None = None) -> RunLogger:
+    """TorchRL loggers named in ``logger.backends``; wandb offline unless ``wandb_mode=online``."""
+    loggers = {}
+    name = cfg.logger.exp_name or run_dir.name
+    if "csv" in cfg.logger.backends:
+        from torchrl.record.loggers import CSVLogger
+
+        loggers["csv"] = CSVLogger(exp_name="csv", log_dir=str(run_dir), video_format="pt")
+    if "wandb" in cfg.logger.backends and cfg.logger.wandb_mode != "disabled":
+        from torchrl.record.loggers import WandbLogger
+
+        mode = cfg.logger.wandb_mode
+        if mode == "offline":  # no account, no network, never a login prompt
+            os.environ["WANDB_MODE"] = "offline"
+        os.environ.setdefault("WANDB_SILENT", "true")
+        saved_id = (resume_state or {}).get("logger", {}).get("wandb_id")
+        loggers["wandb"] = WandbLogger(
+            exp_name=name,
+            offline=mode == "offline",
+            save_dir=str(run_dir),
+            id=saved_id,
+            project=cfg.logger.project,
+            mode=mode,
+            config=OmegaConf.to_container(cfg, resolve=True),
+            log_env_packages=False,
+        )
+    history = (resume_state or {}).get("history")
+    return RunLogger(loggers, history=dict(history) if history else None)
+
+
+# ------------------------------------------------------------------------------- env and model
+def make_train_env(cfg: DictConfig, spec: ModelSpec, device) -> TransformedEnv:
+    """The batched training env (``env.num_envs`` envs) with the observation the model reads."""
+    env = make_env(
+        spec.obs,
+        image_size=spec.image_size,
+        image_dtype=spec.image_dtype,
+        antialias=spec.antialias,
+        normalize=spec.normalize,
+        bearing_encoding=spec.bearing_encoding,
+        batch_size=(cfg.env.num_envs,),
+        device=device,
+        seed=cfg.seed,
+        **env_kwargs(cfg),
+    )
+    env.append_transform(RewardSum())  # ("next", "episode_reward") for the logs
+    return env
+
+
+def make_model_spec(cfg: DictConfig) -> ModelSpec:
+    """The networks' spec: ``cfg.model`` (unset fields: ModelSpec defaults) plus env facts."""
+    m = OmegaConf.to_container(cfg.model, resolve=True)
+    p = EnvParams(**env_kwargs(cfg))
+    return ModelSpec(**m, area_size=float(p.area_size), sensor=p.sensor, num_targets=p.num_targets)
+
+
+def make_td3_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss, SoftUpdate]:
+    """TD3 loss (twin critics, target policy smoothing, delayed targets) and its SoftUpdate.
+
+    The smoothed target action is clamped to the tanh range [-k pi, k pi], not to [-pi, pi]: the
+    critic reads (cos a, sin a), so a heading pushed past pi by the noise just goes round.
+    """
+    o = cfg.optim
+    loss = TD3Loss(
+        actor_network=actor,
+        qvalue_network=critic,
+        action_spec=tanh_spec(spec, next(actor.parameters()).device),
+        num_qvalue_nets=2,
+        policy_noise=o.policy_noise,
+        noise_clip=o.noise_clip,
+        loss_function=o.loss_function,
+        delay_actor=True,
+        delay_qvalue=True,
+    )
+    loss.make_value_estimator(gamma=o.gamma)
+    return loss, SoftUpdate(loss, eps=o.target_update_polyak)
+
+
+def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSequential:
+    """The actor followed by Gaussian heading noise, annealed to ``final_scale`` of ``std``.
+
+    The noise is clamped to the tanh range and then wrapped, so with ``heading_scale > 1`` a
+    noisy heading near +-pi goes round instead of sticking to the bound.
+    """
+    e = cfg.exploration
+    bounds = tanh_spec(spec, next(actor.parameters()).device)
+    noise = AdditiveGaussianModule(
+        spec=bounds,
+        sigma_init=1.0,
+        sigma_end=e.final_scale,
+        annealing_num_steps=e.annealing_frames,
+        mean=0.0,
+        std=e.std,
+        device=bounds.device,
+    )
+    parts = [actor, noise]
+    if spec.heading_scale > 1:
+        parts.append(TensorDictModule(WrapHeading(), in_keys=["action"], out_keys=["action"]))
+    return TensorDictSequential(*parts)
+
+
+def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0) -> Collector:
+    """Collects ``frames_per_batch`` frames per iteration until ``total_frames`` (minus done)."""
+    c = cfg.collector
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=c.frames_per_batch,
+        total_frames=max(c.total_frames - frames_done, c.frames_per_batch),
+        # A resumed run already has a trained actor: no more uniformly random warm-up.
+        init_random_frames=c.init_random_frames if frames_done == 0 else 0,
+        device=env.device,
+        # Nothing recurrent in the policy: the env needs no InitTracker / primers.
+        auto_register_policy_transforms=False,
+    )
+
+
+def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
+    """Uniform replay over a LazyTensorStorage on the training device."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.replay_buffer.size, device=device),
+        batch_size=cfg.optim.batch_size,
+    )
+
+
+def make_optimizers(cfg: DictConfig, loss: TD3Loss):
+    o = cfg.optim
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    return (
+        torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
+        torch.optim.Adam(critic_params, lr=o.lr_critic, weight_decay=o.weight_decay),
+    )
+
+
+def to_transitions(batch: TensorDictBase, obs_keys) -> TensorDictBase:
+    """Flatten a collected (N, T) batch to (N * T,) transitions holding only what TD3 reads.
+
+    Selecting keys drops ``log_belief`` (m x G x G floats per state, at the root and under
+    ``"next"``), the truth and the env bookkeeping, so a transition costs two observations.
+    """
+    keys = [*obs_keys, "action"]
+    keys += [("next", k) for k in (*obs_keys, "reward", "done", "terminated", "truncated")]
+    return batch.reshape(-1).select(*keys)
+
+
+def td3_update(loss, target_updater, optim_actor, optim_critic, sample, update_actor: bool) -> dict:
+    """One critic step and, every ``policy_update_delay`` calls, an actor and target step."""
+    q_loss, _ = loss.value_loss(sample)
+    optim_critic.zero_grad(set_to_none=True)
+    q_loss.backward()
+    optim_critic.step()
+    out = {"train/q_loss": q_loss.detach()}
+    if update_actor:
+        a_loss, _ = loss.actor_loss(sample)
+        optim_actor.zero_grad(set_to_none=True)
+        a_loss.backward()
+        optim_actor.step()
+        target_updater.step()
+        out["train/actor_loss"] = a_loss.detach()
+    return out
+
+
+# ------------------------------------------------------------------------------- evaluation
+def _eval_config(cfg: DictConfig, episodes: int, seed: int, device, policy="td3", checkpoint=None):
+    from activeloc.evaluate import EvalConfig
+
+    kw = env_kwargs(cfg)
+    kw.pop("reward", None)  # the harness scores final errors, whatever the training reward
+    named = {
+        k: kw.pop(k)
+        for k in ("sensor", "num_targets", "target_motion", "grid_size", "max_steps", "predict")
+        if k in kw
+    }
+    return EvalConfig(
+        policy=policy,
+        checkpoint=checkpoint,
+        episodes=episodes,
+        seed=seed,
+        device=str(device),
+        env_kwargs=kw,
+        **named,
+    )
+
+
+class Evaluator:
+    """Periodic evaluation of the live actor with the evaluation harness (fixed episodes)."""
+
+    def __init__(self, cfg: DictConfig, spec: ModelSpec, actor, device, run_dir: Path):
+        from activeloc.checkpoint import DeployedActor
+        from activeloc.evaluate import make_eval_env
+
+        seed = cfg.eval.seed + TRAIN_EVAL_SEED_OFFSET
+        self.env = make_eval_env(_eval_config(cfg, cfg.eval.episodes, seed, device))
+        one = _eval_config(cfg, 1, seed, device)
+        self.figure_env = make_eval_env(one)  # one episode kept whole, for the figure
+        self.seed = seed
+        self.actor = actor
+        self.policy = DeployedActor(spec, actor)
+        self.run_dir = run_dir
+        self.figures = cfg.logger.episode_figures
+        self.random_error = None
+
+    def _run(self, policy) -> dict:
+        from activeloc.evaluate import run_episodes, summarize
+
+        self.env.set_seed(self.seed)
+        return summarize(run_episodes(self.env, policy))
+
+    @torch.no_grad()
+    def __call__(self, frames: int, logger: RunLogger | None = None) -> dict:
+        from activeloc.planners import make_planner
+
+        if self.random_error is None:
+            self.random_error = self._run(make_planner("random", self.env, seed=self.seed))[
+                "final_error_mean"
+            ]
+        was_training = self.actor.training
+        self.actor.eval()
+        res = self._run(self.policy)
+        out = {
+            "eval/final_error_mean": res["final_error_mean"],
+            "eval/final_error_median": res["final_error_median"],
+            "eval/random_final_error_mean": self.random_error,
+        }
+        if self.figures:
+            path = self.episode_figure(frames)
+            if logger is not None and path is not None:
+                logger.log_image("eval/episode", path, frames)
+        self.actor.train(was_training)
+        return out
+
+    def episode_figure(self, frames: int) -> Path | None:
+        """First, middle and last step of one evaluation episode (paper Fig. 2 style) as PNG."""
+        try:
+            from activeloc.render import save_episode_figure
+        except ImportError:
+            return None
+        env = self.figure_env
+        env.set_seed(self.seed)
+        td = env.rollout(env.params.max_steps, self.policy, break_when_any_done=False)
+        path = self.run_dir / "plots" / f"eval_episode_{frames:09d}.png"
+        save_episode_figure(td[0], path, area_size=env.params.area_size)
+        return path
+
+
+def final_evaluation(cfg: DictConfig, checkpoint: Path, device, run_dir: Path) -> dict:
+    """The harness on ``eval.final_episodes`` episodes for the checkpoint and each baseline.
+
+    Identical to ``python -m activeloc.evaluate --policy td3 --checkpoint ... --seed eval.seed``
+    with the training env's settings; writes ``results.json`` and ``results.md``.
+    """
+    import json
+
+    from activeloc.evaluate import evaluate
+
+    results = {}
+    for name in ["td3", *cfg.eval.baselines]:
+        ecfg = _eval_config(
+            cfg,
+            cfg.eval.final_episodes,
+            cfg.eval.seed,
+            device,
+            policy=name,
+            checkpoint=str(checkpoint) if name == "td3" else None,
+        )
+        res = evaluate(ecfg)
+        res.pop("config", None)
+        results[name] = {k: v for k, v in res.items() if not k.endswith("_curve")} | {
+            "error_curve": res["error_curve"]
+        }
+    (run_dir / "results.json").write_text(json.dumps(results, indent=1))
+    lines = ["| policy | mean | std | median | p95 | decision ms / step |", "|---" * 6 + "|"]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['final_error_mean']:.3f} | {r['final_error_std']:.3f} | "
+            f"{r['final_error_median']:.3f} | {r['final_error_p95']:.3f} | "
+            f"{r['decision_ms_per_step']:.2f} |"
+        )
+    (run_dir / "results.md").write_text("\n".join(lines) + "\n")
+    return results
+
+
+def plot_history(history: dict, path: Path) -> None:
+    """Training curves (episode reward, eval error vs random, losses, frames/s) as one PNG."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    panels = [
+        ("episode reward", ["train/episode_reward"]),
+        ("eval final error", ["eval/final_error_mean", "eval/random_final_error_mean"]),
+        ("losses", ["train/q_loss", "train/actor_loss"]),
+        ("frames / s", ["train/fps"]),
+    ]
+    fig = Figure(figsize=(12, 3.2))
+    FigureCanvasAgg(fig)
+    for ax, (title, names) in zip(fig.subplots(1, len(panels)), panels, strict=True):
+        for name in names:
+            pts = history.get(name)
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], label=name.split("/")[-1])
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("frames", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if any(history.get(n) for n in names):
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)

@@ -1,0 +1,93 @@
+# TD3 on the belief image ("TD3 image" of Engin & Isler): python recipes/td3_image.py [key=value ...]
+#
+# CPU default, sized for a 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64 grid
+# (cell 0.31; the env runs ~3x faster than at 200 x 200 and the image loses nothing at 32 px),
+# a 32 x 32 uint8 image and the small CNN (ResNet-34 costs ~40x more per update on a CPU).
+# Measured here (2 heavily shared cores, ~16 min with the final evaluation; 100 episodes, seed 0):
+# final error 1.09 mean / 0.58 median, against random 2.47 and greedy-local 0.14; lr 3e-4,
+# batch 128, 0.125 updates per frame gave 1.47 mean, and with heading_scale 1 the actor saturated
+# at a constant heading of -pi (3.0, worse than random).
+# The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
+#   python recipes/td3_image.py --config-name config_image_paper
+
+seed: 0  # seeds torch and the training env (the evaluation episodes have their own seed)
+device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:1, ...
+resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
+run_dir: null  # output folder; null: runs/td3_image-<date>-<time>
+num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine; null: torch's default
+
+env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same settings
+  num_targets: 2  # m, targets to localize
+  sensor: bearing  # bearing (sigma 0.2 rad) or range (sigma 1)
+  grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
+  max_steps: 50  # episode length (paper: 50)
+  target_motion: static  # static or brownian (per-step covariance 0.1 I)
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  num_envs: 16  # envs stepped as one batch by the collector
+  extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
+
+model:  # networks (activeloc.models.ModelSpec)
+  obs: image  # fixed by the recipe: the actor sees belief_image + robot_position
+  encoder: small_cnn  # small_cnn (three stride-2 convs, CPU) or resnet34 (paper, GPU)
+  image_size: 32  # S of the S x S belief image fed to the encoder
+  image_dtype: uint8  # uint8 (4x smaller replay) or float32
+  antialias: true  # antialiased resize, so a sharp peak never vanishes when G > S
+  latent_dim: 128  # c, the paper's latent size
+  encoder_hidden: [256, 256]  # hidden widths of the three FC layers from encoder to latent
+  hidden: [256, 256]  # actor and critic MLP heads
+  heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
+                      # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
+
+collector:
+  total_frames: 24_000  # env steps over all envs (a frame = one env step)
+  frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
+  init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
+
+replay_buffer:
+  size: 200_000  # transitions (2 KiB each with 32 px uint8 images: 0.4 GiB)
+
+optim:
+  batch_size: 64  # transitions per update (the CNN updates dominate the CPU time)
+  utd_ratio: 0.25  # gradient updates per collected frame (40 per batch of 160)
+  learning_starts: 1_000  # no update before the buffer holds this many transitions
+  lr_actor: 1.0e-3  # Adam (see the header: 3e-4 with batch 128 learned less in the same time)
+  lr_critic: 1.0e-3  # Adam
+  weight_decay: 0.0  # Adam L2 penalty
+  gamma: 0.95  # discount; the 50-step error reward pays off within ~20 steps
+  loss_function: l2  # critic loss: l2, l1 or smooth_l1
+  target_update_polyak: 0.995  # SoftUpdate: target <- 0.995 target + 0.005 online
+  policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
+  policy_noise: 0.4  # target policy smoothing noise std (radians)
+  noise_clip: 1.0  # clip of that noise (radians)
+
+exploration:  # AdditiveGaussianModule on the heading
+  std: 0.6  # noise std (radians) at the start
+  final_scale: 0.3  # the std is annealed linearly to final_scale * std ...
+  annealing_frames: 20_000  # ... over this many frames
+
+eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
+  every_frames: 4_000  # evaluate the deterministic actor every this many frames
+  episodes: 32  # episodes per periodic evaluation
+  final_episodes: 100  # episodes of the final evaluation (results.json / results.md); 0: skip
+  seed: 0  # seed of the final evaluation (same as python -m activeloc.evaluate --seed 0)
+  baselines: [random, greedy-local]  # planners scored next to the actor in the final evaluation
+
+checkpoint:
+  every_frames: 4_000  # write <run>/checkpoints/last.pt (atomically) every this many frames
+
+logger:
+  backends: [wandb, csv]  # any of wandb, csv
+  wandb_mode: offline  # offline (default: no account, no network), online, or disabled
+  project: activeloc  # wandb project
+  exp_name: null  # wandb run name; null: the run folder's name
+  progress_bar: true  # tqdm bar with frames, episode reward and the latest evaluation error
+  episode_figures: true  # save (and log to wandb) a figure of one evaluation episode per eval
+
+defaults:
+  - _self_
+  - override hydra/job_logging: none  # our own logging; hydra writes nothing to disk
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

@@ -1,0 +1,89 @@
+# TD3 on the paper's multimodal vector ("TD3 multimodal" of Engin & Isler):
+#   python recipes/td3_multimodal.py [key=value ...]
+#
+# The actor sees (robot position, measurements, estimates), scaled to [0, 1] with bearings as
+# (cos, sin) pairs: 2 + 4m numbers. CPU default, sized for a 2-core machine in about 15 minutes:
+# 2 targets, bearing, a 64 x 64 grid (cell 0.31; the env runs ~3x faster than at 200 x 200).
+# Measured here (2 shared cores, ~14 min with the final evaluation; 100 episodes, seed 0): final
+# error 0.88 mean / 0.38 median, against random 2.47 and greedy-local 0.14; the same budget with
+# lr 3e-4, batch 256, 0.25 updates per frame and heading_scale 1 gave 1.44 mean.
+# The paper's setting (200 x 200 grid, long budget) is config_multimodal_paper.yaml:
+#   python recipes/td3_multimodal.py --config-name config_multimodal_paper
+
+seed: 0  # seeds torch and the training env (the evaluation episodes have their own seed)
+device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:1, ...
+resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
+run_dir: null  # output folder; null: runs/td3_multimodal-<date>-<time>
+num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine; null: torch's default
+
+env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same settings
+  num_targets: 2  # m, targets to localize
+  sensor: bearing  # bearing (sigma 0.2 rad) or range (sigma 1)
+  grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
+  max_steps: 50  # episode length (paper: 50)
+  target_motion: static  # static or brownian (per-step covariance 0.1 I)
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  num_envs: 16  # envs stepped as one batch by the collector
+  extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
+
+model:  # networks (activeloc.models.ModelSpec)
+  obs: multimodal  # fixed by the recipe: the actor sees the observation vector
+  hidden: [256, 256]  # actor and critic MLP heads
+  heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
+                      # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
+  normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
+  bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
+
+collector:
+  total_frames: 48_000  # env steps over all envs (a frame = one env step)
+  frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
+  init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
+
+replay_buffer:
+  size: 1_000_000  # transitions (~100 bytes each: 0.1 GiB)
+
+optim:
+  batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)
+  utd_ratio: 0.5  # gradient updates per collected frame (80 per batch of 160)
+  learning_starts: 1_000  # no update before the buffer holds this many transitions
+  lr_actor: 1.0e-3  # Adam (see the header: 3e-4 with batch 256 learned less in the same time)
+  lr_critic: 1.0e-3  # Adam
+  weight_decay: 0.0  # Adam L2 penalty
+  gamma: 0.95  # discount; the 50-step error reward pays off within ~20 steps
+  loss_function: l2  # critic loss: l2, l1 or smooth_l1
+  target_update_polyak: 0.995  # SoftUpdate: target <- 0.995 target + 0.005 online
+  policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
+  policy_noise: 0.4  # target policy smoothing noise std (radians)
+  noise_clip: 1.0  # clip of that noise (radians)
+
+exploration:  # AdditiveGaussianModule on the heading
+  std: 0.6  # noise std (radians) at the start
+  final_scale: 0.3  # the std is annealed linearly to final_scale * std ...
+  annealing_frames: 40_000  # ... over this many frames
+
+eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
+  every_frames: 6_000  # evaluate the deterministic actor every this many frames
+  episodes: 32  # episodes per periodic evaluation
+  final_episodes: 100  # episodes of the final evaluation (results.json / results.md); 0: skip
+  seed: 0  # seed of the final evaluation (same as python -m activeloc.evaluate --seed 0)
+  baselines: [random, greedy-local]  # planners scored next to the actor in the final evaluation
+
+checkpoint:
+  every_frames: 6_000  # write <run>/checkpoints/last.pt (atomically) every this many frames
+
+logger:
+  backends: [wandb, csv]  # any of wandb, csv
+  wandb_mode: offline  # offline (default: no account, no network), online, or disabled
+  project: activeloc  # wandb project
+  exp_name: null  # wandb run name; null: the run folder's name
+  progress_bar: true  # tqdm bar with frames, episode reward and the latest evaluation error
+  episode_figures: true  # save (and log to wandb) a figure of one evaluation episode per eval
+
+defaults:
+  - _self_
+  - override hydra/job_logging: none  # our own logging; hydra writes nothing to disk
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null

@@ -1,0 +1,157 @@
+"""Networks of the TD3 recipes: shapes for any batch, heading bounds, input conventions."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import TD3Loss
+
+from activeloc.models import ModelSpec, heading_spec, make_actor, make_critic
+
+F32_PI = float(torch.tensor(math.pi, dtype=torch.float32))
+
+
+def fake_td(spec: ModelSpec, batch, dtype=torch.uint8, seed=0) -> TensorDict:
+    g = torch.Generator().manual_seed(seed)
+    S = spec.image_size
+    img = torch.rand((*batch, 1, S, S), generator=g)
+    img = (img * 255).round().to(torch.uint8) if dtype == torch.uint8 else img
+    return TensorDict(
+        {
+            "belief_image": img,
+            "robot_position": torch.rand((*batch, 2), generator=g) * spec.area_size,
+            "observation": torch.rand((*batch, spec.observation_size()), generator=g),
+            "action": (torch.rand((*batch, 1), generator=g) * 2 - 1) * math.pi,
+        },
+        batch_size=batch,
+    )
+
+
+@pytest.mark.parametrize("obs", ["image", "multimodal"])
+@pytest.mark.parametrize("batch", [(), (5,), (3, 4)])
+def test_actor_and_critic_shapes(obs, batch):
+    spec = ModelSpec(obs=obs, image_size=16, num_targets=3)
+    td = fake_td(spec, batch)
+    actor, critic = make_actor(spec), make_critic(spec)
+    out = critic(actor(td.exclude("action")))
+    assert out["action"].shape == (*batch, 1)
+    assert out["state_action_value"].shape == (*batch, 1)
+    assert (out["action"].abs() <= F32_PI).all()
+
+
+def test_multimodal_input_width_follows_sensor_and_encoding():
+    assert ModelSpec(obs="multimodal", num_targets=4).observation_size() == 2 + 4 * 4
+    assert ModelSpec(obs="multimodal", num_targets=4, sensor="range").observation_size() == 14
+    spec = ModelSpec(obs="multimodal", num_targets=4, bearing_encoding="angle")
+    assert spec.observation_size() == 14
+
+
+def _actor_with_preactivation(spec: ModelSpec, u: float):
+    """An actor whose pre-tanh output is the constant ``u`` (zero last-layer weights)."""
+    actor = make_actor(spec)
+    last = actor[0].module.head[-1]  # the MLP's output layer
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(u)
+    return actor
+
+
+def test_paper_actor_is_pi_tanh_and_saturates_at_plus_minus_pi():
+    spec = ModelSpec(obs="multimodal", num_targets=2)  # heading_scale 1: the paper's pi tanh(u)
+    td = fake_td(spec, (4,)).exclude("action")
+    for u, expected in [(1e4, math.pi), (-1e4, -math.pi), (0.3, math.pi * math.tanh(0.3))]:
+        a = _actor_with_preactivation(spec, u)(td.clone())["action"]
+        torch.testing.assert_close(a, torch.full((4, 1), expected), atol=1e-5, rtol=0)
+
+
+def test_scaled_actor_wraps_past_the_seam_into_minus_pi_pi():
+    spec = ModelSpec(obs="multimodal", num_targets=2, heading_scale=2.0)
+    td = fake_td(spec, (4,)).exclude("action")
+    u = math.atanh(0.75)  # 2 pi tanh(u) = 1.5 pi, the same heading as -0.5 pi
+    a = _actor_with_preactivation(spec, u)(td.clone())["action"]
+    torch.testing.assert_close(a, torch.full((4, 1), -0.5 * math.pi), atol=1e-5, rtol=0)
+    actor = make_actor(spec)
+    out = actor(fake_td(spec, (512,)).exclude("action"))["action"]
+    assert (out > -F32_PI).all() and (out <= F32_PI).all()
+    out.sum().backward()  # the wrap passes gradients through
+    assert all(p.grad is not None for p in actor.parameters())
+
+
+def test_uint8_image_is_read_as_value_over_255():
+    spec = ModelSpec(obs="image", image_size=16)
+    actor = make_actor(spec)
+    td = fake_td(spec, (4,))
+    as_float = td.clone().set("belief_image", td["belief_image"].float() / 255.0)
+    torch.testing.assert_close(actor(td.clone())["action"], actor(as_float)["action"])
+
+
+def test_critic_sees_headings_pi_and_minus_pi_as_the_same_move():
+    spec = ModelSpec(obs="multimodal", num_targets=2)
+    critic = make_critic(spec)
+    td = fake_td(spec, (6,))
+    q_plus = critic(td.clone().set("action", torch.full((6, 1), math.pi)))["state_action_value"]
+    q_minus = critic(td.clone().set("action", torch.full((6, 1), -math.pi)))["state_action_value"]
+    torch.testing.assert_close(q_plus, q_minus, atol=1e-5, rtol=0)
+
+
+def test_image_critic_depends_on_the_image_and_the_position():
+    spec = ModelSpec(obs="image", image_size=16)
+    critic = make_critic(spec)
+    td = fake_td(spec, (3,))
+    q = critic(td.clone())["state_action_value"]
+    moved = td.clone().set("robot_position", td["robot_position"].flip(0))
+    other = td.clone().set("belief_image", 255 - td["belief_image"])
+    assert not torch.allclose(q, critic(moved)["state_action_value"])
+    assert not torch.allclose(q, critic(other)["state_action_value"])
+
+
+def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
+    # The twin critics are evaluated with vmap over stacked parameters, which batch norm's
+    # in-place running statistics would break: the trunk uses group norm.
+    spec = ModelSpec(obs="image", encoder="resnet34", image_size=32)
+    actor, critic = make_actor(spec), make_critic(spec)
+    conv1 = critic.module.encoder.trunk.net.conv1
+    assert conv1.in_channels == 1
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in critic.modules())
+    loss = TD3Loss(actor, critic, action_spec=heading_spec(), num_qvalue_nets=2)
+    td = fake_td(spec, (2,))
+    td["next"] = (
+        fake_td(spec, (2,), seed=1)
+        .exclude("action")
+        .update(
+            {
+                "reward": torch.zeros(2, 1),
+                "done": torch.zeros(2, 1, dtype=torch.bool),
+                "terminated": torch.zeros(2, 1, dtype=torch.bool),
+            }
+        )
+    )
+    q_loss, _ = loss.value_loss(td)
+    q_loss.backward()
+    assert torch.isfinite(q_loss)
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"encoder": "vgg"}, "model.encoder"),
+        ({"obs": "pixels"}, "model.obs"),
+        ({"image_size": 4}, "model.image_size"),
+        ({"encoder": "resnet34", "image_size": 16}, "model.image_size"),
+        ({"hidden": []}, "model.hidden"),
+        ({"image_dtype": "float16"}, "model.image_dtype"),
+    ],
+)
+def test_model_spec_rejects_bad_values_naming_the_field(kwargs, field):
+    with pytest.raises(ValueError, match=field):
+        ModelSpec(**kwargs)
+
+
+def test_model_spec_round_trips_through_a_plain_dict():
+    spec = ModelSpec(obs="multimodal", hidden=(64, 32), num_targets=3, sensor="range")
+    assert ModelSpec.from_dict(spec.to_dict()) == spec
+    with pytest.raises(ValueError, match="unknown model spec field"):
+        ModelSpec.from_dict({**spec.to_dict(), "depth": 3})
