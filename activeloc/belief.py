@@ -186,23 +186,24 @@ def measurement_step(
     Returns ``(log_belief (*B, m, G, G), estimate (*B, m, 2), image_mean (*B,) or None)``, the same
     as :func:`filter_update`, :func:`estimate` and :func:`image_mean` in a row.
 
-    What made it fast on the CPU (``benchmarks/env_throughput.py``, G = 200, m = 4, B = 256):
+    What made it faster on the CPU (``benchmarks/env_throughput.py --quick --threads 1`` on the
+    shared 2-core machine, B = 256, m = 4, bearing, belief reward, ratios to one NumPy env: the
+    eager step before these changes 1.0x, now 2.2x eager and 2.6x compiled):
 
     - chunks of about 2**18 cells (:data:`_CHUNK_CELLS`, an env or a few): the temporaries
       stay in cache and the allocator hands the same blocks back for every chunk, instead of
-      full-size (B, m, G, G) temporaries that each fault in fresh pages (the old eager step was
-      slower than one NumPy env);
+      full-size (B, m, G, G) temporaries that each fault in fresh pages;
     - the field (the atan2 / hypot over the grid) once per env, only the residual per target;
     - ``exp`` after a clamp at log(tiny): torch's CPU exp is ~40x slower on inputs whose result
       underflows, and most cells of a belief are far below -87 after a few steps;
     - the argmax from the row maxima that the normalization needs anyway (torch's full-plane
       argmax is an unvectorized pass).
 
-    The rest is the sensor's wrapped residual (remainder + where, ~10 ns a cell in eager torch)
-    and atan2 field. ``compile=True`` in the env runs :func:`_measure_chunk` through
-    ``torch.compile`` on the whole batch at once: inductor fuses it into a few passes per plane
-    (about 1.5x faster than eager here), and one call per step has fewer thread barriers than a
-    chunk loop, which matters on a loaded machine.
+    Most of what is left is the sensor's: the wrapped bearing residual (remainder + where, ~10 ns
+    a cell in eager torch, an fmod in compiled code) and the atan2 / hypot field, then the page
+    faults of the fresh output. ``compile=True`` in the env runs :func:`_measure_chunk` through
+    ``torch.compile`` on the whole batch at once: inductor fuses it into a few passes, and one
+    call per step has fewer thread barriers than a chunk loop, which matters on a loaded machine.
     """
     return _run_chunks(
         _measure_chunk,

@@ -382,8 +382,8 @@ def _compile_or_eager(kernel, eager):
     call. ``dynamic=False``: each env calls the kernel with one shape, and a static kernel is the
     fastest. ``realize_opcount_threshold``: by default inductor inlines the long wrapped-residual
     expression into every pass that reads the updated belief (max, normalize, argmax, image), so
-    the fmod of the wrap runs once per pass; realizing it once made the compiled CPU step ~1.5x
-    faster (benchmarks/env_throughput.py).
+    the fmod of the wrap runs once per pass; realizing it once made the compiled CPU step
+    1.3-1.5x faster (measured on 2 cores, B = 64-128, m = 4, bearing).
     """
     try:
         import torch._inductor.config as inductor_config
