@@ -188,6 +188,14 @@ def test_planner_batch_shapes_bounds_and_purity(name, batch):
     assert (before == state.exclude("action")).all(), "planner modified its input tensors"
 
 
+@pytest.mark.parametrize("name", sorted(PLANNERS))
+def test_planners_handle_moving_targets(name):
+    env = _env(2, "bearing", batch=(2,), target_motion="brownian")
+    planner = make_planner(name, env, **({"seed": 0} if name == "random" else {}))
+    td = env.rollout(3, planner)
+    assert torch.isfinite(td["action"]).all() and td["action"].shape == (2, 3, 1)
+
+
 @pytest.mark.parametrize("name", TRUTH_FREE)
 def test_practical_planners_never_read_the_truth(name):
     env = _env(2, "bearing", batch=(3,))
