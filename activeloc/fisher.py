@@ -46,6 +46,7 @@ __all__ = [
 # measurement yet enough to keep det J > 0 (and 1/det finite) before two distinct bearings exist.
 DEFAULT_PRIOR = 1e-6
 
+
 def gradient_offset(sensor: SensorModel) -> float:
     """Angle between the line of sight and the measurement gradient (bearing pi/2, range 0).
 
