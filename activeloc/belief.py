@@ -199,9 +199,10 @@ def measurement_step(
     - the argmax from the row maxima that the normalization needs anyway (torch's full-plane
       argmax is an unvectorized pass).
 
-    Most of what is left is the sensor's: the wrapped bearing residual (remainder + where, ~10 ns
-    a cell in eager torch, an fmod in compiled code) and the atan2 / hypot field, then the page
-    faults of the fresh output. ``compile=True`` in the env runs :func:`_measure_chunk` through
+    The bearing residual is squared as ``min(|d|, 2 pi - |d|)^2`` (``squared_residual``) rather
+    than wrapped with a remainder and a select: 2.2x -> 3.7x eager, 2.6x -> 4.5x compiled in the
+    same benchmark (`--quick --threads 1`, load ~6). Most of what is left is the atan2 / hypot
+    field, then the page faults of the fresh output. ``compile=True`` in the env runs :func:`_measure_chunk` through
     ``torch.compile`` on the whole batch at once: inductor fuses it into a few passes, and one
     call per step has fewer thread barriers than a chunk loop, which matters on a loaded machine.
     """
@@ -267,7 +268,7 @@ def _cell_centres(row: torch.Tensor, col: torch.Tensor, cell: float, dtype) -> t
 
 def _update(lb, field, z, sensor: SensorModel, noise_std: float):
     """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors."""
-    r = sensor.residual(field.unsqueeze(-3), z[..., None, None]).square_()  # (n, m, G, G)
+    r = sensor.squared_residual(field.unsqueeze(-3), z[..., None, None])  # (n, m, G, G)
     same = (r.dtype, r.shape) == (lb.dtype, lb.shape)  # then in place: one temporary fewer
     u = torch.add(lb, r, alpha=-0.5 / noise_std**2, out=r if same else None)
     row, col, peak = _argmax_cells(u)  # subtracting the max moves no cell past the maximum

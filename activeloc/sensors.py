@@ -62,6 +62,10 @@ class SensorModel:
         """``z_v - z_hat`` on the grid: field (*B, 1, G, G), z (*B, m, 1, 1) -> (*B, m, G, G)."""
         return field - z
 
+    def squared_residual(self, field: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
+        """``residual(field, z) ** 2``, the quantity the filter needs; shapes as :meth:`residual`."""
+        return self.residual(field, z).square_()
+
     def finalize(self, z: torch.Tensor) -> torch.Tensor:
         """Map a raw noisy measurement to its reported range (e.g. wrap a bearing)."""
         return z
@@ -137,6 +141,13 @@ class BearingSensor(SensorModel):
         # The residual of a bearing is an angle: without the wrap, a target due west of the robot
         # (phi near +-pi) would get two half-beliefs on opposite sides of the seam.
         return wrap_angle(field - z)
+
+    def squared_residual(self, field, z):
+        # Both the field (atan2) and z (reported wrapped) lie in [-pi, pi], so d = field - z lies in
+        # [-2 pi, 2 pi] and the wrapped |residual| is min(|d|, 2 pi - |d|): four cheap elementwise
+        # ops instead of a remainder and a select (the filter's hottest line, see benchmarks/).
+        d = (field - z).abs_()
+        return torch.minimum(d, 2 * math.pi - d).square_()
 
     def finalize(self, z):
         return wrap_angle(z)

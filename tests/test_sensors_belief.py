@@ -328,3 +328,15 @@ def test_measurement_step_bundles_update_estimate_and_image():
     _, _, none = B.measurement_step(prior, robot, z, xs, xs, sensor, 0.2, 5.0)
     assert none is None
     assert np.isfinite(lb.numpy()).all()
+
+
+@pytest.mark.parametrize("sensor", [BearingSensor(), RangeSensor()], ids=["bearing", "range"])
+def test_squared_residual_equals_the_squared_residual(sensor):
+    g = torch.Generator().manual_seed(0)
+    field = (torch.rand(3, 1, 7, 7, generator=g) * 2 - 1) * math.pi
+    z = sensor.finalize((torch.rand(3, 4, 1, 1, generator=g) * 2 - 1) * 4)
+    edge = torch.tensor([math.pi, -math.pi, 0.0, 3.0])  # seams of the wrap
+    field[0, 0, 0, :4] = edge
+    z[0, :, 0, 0] = -edge
+    expect = sensor.residual(field, z).square()
+    assert torch.allclose(sensor.squared_residual(field, z), expect, atol=1e-5)
