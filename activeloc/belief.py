@@ -202,9 +202,10 @@ def measurement_step(
     The bearing residual is squared as ``min(|d|, 2 pi - |d|)^2`` (``squared_residual``) rather
     than wrapped with a remainder and a select: 2.2x -> 3.7x eager, 2.6x -> 4.5x compiled in the
     same benchmark (`--quick --threads 1`, load ~6). Most of what is left is the atan2 / hypot
-    field, then the page faults of the fresh output. ``compile=True`` in the env runs :func:`_measure_chunk` through
-    ``torch.compile`` on the whole batch at once: inductor fuses it into a few passes, and one
-    call per step has fewer thread barriers than a chunk loop, which matters on a loaded machine.
+    field, then the page faults of the fresh output. ``compile=True`` in the env runs
+    :func:`_measure_chunk` through ``torch.compile`` on the whole batch at once: inductor fuses it
+    into a few passes, and one call per step has fewer thread barriers than a chunk loop, which
+    matters on a loaded machine.
     """
     return _run_chunks(
         _measure_chunk,

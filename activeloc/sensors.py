@@ -63,7 +63,7 @@ class SensorModel:
         return field - z
 
     def squared_residual(self, field: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
-        """``residual(field, z) ** 2``, the quantity the filter needs; shapes as :meth:`residual`."""
+        """``residual(field, z) ** 2``, what the filter needs; shapes as :meth:`residual`."""
         return self.residual(field, z).square_()
 
     def finalize(self, z: torch.Tensor) -> torch.Tensor:
