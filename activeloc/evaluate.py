@@ -313,10 +313,21 @@ def main(argv=None) -> int:
         help="'authors': corner estimate, no reset measurement, no clamp",
     )
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch CPU threads (default: torch's); 1 gives steadier decision times on a busy CPU",
+    )
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--plot", default=None, help="save error-vs-step curves to this file")
     ap.add_argument("--markdown", default=None, help="with --compare: write the table here")
     args = ap.parse_args(argv)
+    if args.threads is not None:
+        if args.threads < 1:
+            print(f"error: --threads must be >= 1, got {args.threads}", file=sys.stderr)
+            return 2
+        torch.set_num_threads(args.threads)
 
     base = EvalConfig(
         policy=args.policy,
