@@ -29,15 +29,16 @@ from activeloc.models import make_actor, make_critic
 RECIPE, OBS = "td3_image", "image"
 
 
-def train(cfg) -> dict:
+def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
+    """The TD3 loop; ``td3_multimodal.py`` runs it with ``obs="multimodal"``."""
     # ---- config, run folder, logger
     cfg, resumed = C.resume_config(cfg)
-    T.validate_config(cfg, obs=OBS)
+    T.validate_config(cfg, obs=obs)
     device = T.resolve_device(cfg.device)
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
-    run_dir = T.make_run_dir(cfg, RECIPE)
+    run_dir = T.make_run_dir(cfg, recipe)
     logger = T.make_logger(cfg, run_dir, resumed)
 
     # ---- env, networks, TD3 loss, exploration, optimizers

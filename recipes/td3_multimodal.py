@@ -8,8 +8,8 @@
         --checkpoint runs/td3_multimodal-.../checkpoints/last.pt
 
 The actor sees ``observation``: robot position, this step's measurements and the current
-estimates (2 + 4m numbers for bearings as (cos, sin) pairs). The loop is the image recipe's,
-line for line (TorchRL's TD3): collect a batch with a noisy actor, store its transitions, run
+estimates (2 + 4m numbers for bearings as (cos, sin) pairs). The loop is the image recipe's
+(TorchRL's TD3, in ``td3_image.py``): collect a batch with a noisy actor, store its transitions, run
 ``utd_ratio * frames`` critic updates with an actor and target update every
 ``policy_update_delay`` of them, evaluate and checkpoint every N frames.
 """
@@ -17,136 +17,23 @@ line for line (TorchRL's TD3): collect a batch with a noisy actor, store its tra
 from __future__ import annotations
 
 import sys
-import time
+from pathlib import Path
 
 import hydra
-import torch
-import tqdm
 
-from activeloc import checkpoint as C
-from activeloc import training as T
-from activeloc.checkpoint import CheckpointError
-from activeloc.models import make_actor, make_critic
+# recipes/ is a folder of scripts, not a package: make the image recipe importable from here,
+# however this file is run, so both observations share one TD3 loop.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import td3_image  # noqa: E402
+
+from activeloc import training as T  # noqa: E402
+from activeloc.checkpoint import CheckpointError  # noqa: E402
 
 RECIPE, OBS = "td3_multimodal", "multimodal"
 
 
 def train(cfg) -> dict:
-    # ---- config, run folder, logger
-    cfg, resumed = C.resume_config(cfg)
-    T.validate_config(cfg, obs=OBS)
-    device = T.resolve_device(cfg.device)
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    run_dir = T.make_run_dir(cfg, RECIPE)
-    logger = T.make_logger(cfg, run_dir, resumed)
-
-    # ---- env, networks, TD3 loss, exploration, optimizers
-    spec = T.make_model_spec(cfg)
-    env = T.make_train_env(cfg, spec, device)
-    actor = make_actor(spec, device)
-    critic = make_critic(spec, device)
-    loss, target_updater = T.make_td3_loss(cfg, spec, actor, critic)
-    exploration = T.make_exploration(cfg, spec, actor)
-    optim_actor, optim_critic = T.make_optimizers(cfg, loss)
-    progress = {"frames": 0, "updates": 0}
-    if resumed is not None:
-        progress = C.restore_training_state(
-            resumed, loss, optim_actor, optim_critic, exploration, env
-        )
-
-    # ---- collector, replay buffer, evaluation
-    total = cfg.collector.total_frames
-    collector = None  # a resumed run that already reached total_frames only re-evaluates
-    if progress["frames"] < total:
-        collector = T.make_collector(cfg, env, exploration, progress["frames"])
-    buffer = T.make_replay_buffer(cfg, device)
-    evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)
-    ckpt_path = run_dir / "checkpoints" / "last.pt"
-
-    def checkpoint():
-        state = C.training_state(
-            cfg, spec, actor, loss, optim_actor, optim_critic, exploration, env, progress, logger
-        )
-        C.save_checkpoint(state, ckpt_path)
-
-    def crossed(every, before, now):
-        return now // every > before // every
-
-    # ---- the TD3 loop
-    bar = tqdm.tqdm(total=total, initial=progress["frames"], disable=not cfg.logger.progress_bar)
-    shown = {}
-    tic = time.perf_counter()
-    for batch in collector or ():
-        frames = batch.numel()
-        before, progress["frames"] = progress["frames"], progress["frames"] + frames
-        exploration[1].step(frames)
-        buffer.extend(T.to_transitions(batch, spec.obs_keys))  # never the raw log_belief
-
-        metrics = {}
-        if len(buffer) >= max(cfg.optim.learning_starts, cfg.optim.batch_size):
-            losses = []
-            for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
-                progress["updates"] += 1
-                update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
-                sample = buffer.sample()  # already on the training device
-                losses.append(
-                    T.td3_update(
-                        loss, target_updater, optim_actor, optim_critic, sample, update_actor
-                    )
-                )
-            for key in ("train/q_loss", "train/actor_loss"):
-                vals = [d[key] for d in losses if key in d]
-                if vals:
-                    metrics[key] = torch.stack(vals).mean().item()
-
-        done = batch["next", "done"]
-        if done.any():
-            metrics["train/episode_reward"] = batch["next", "episode_reward"][done].mean().item()
-            metrics["train/final_error"] = (
-                batch["next", "localization_error"].mean(-1, keepdim=True)[done].mean().item()
-            )
-        now = time.perf_counter()
-        metrics["train/fps"] = frames / (now - tic)
-        tic = now
-        metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
-        last = progress["frames"] >= total
-        if crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
-            metrics.update(evaluator(progress["frames"], logger))
-            tic = time.perf_counter()  # frames/s measures training, not evaluation
-        logger.log(metrics, progress["frames"])
-        if crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
-            checkpoint()
-
-        for key, short in (("train/episode_reward", "reward"), ("eval/final_error_mean", "eval")):
-            if key in metrics:
-                shown[short] = f"{metrics[key]:.3f}"
-        bar.set_postfix(shown, refresh=False)
-        bar.update(frames)
-    bar.close()
-    if collector is not None:
-        collector.shutdown()
-
-    # ---- final checkpoint, curves, evaluation against the baselines
-    checkpoint()
-    T.plot_history(logger.history, run_dir / "plots" / "training_curves.png")
-    results = {}
-    if cfg.eval.final_episodes > 0:
-        results = T.final_evaluation(cfg, ckpt_path, device, run_dir)
-        print((run_dir / "results.md").read_text())
-    logger.close()
-    print(
-        f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy td3 "
-        f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
-        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
-    )
-    return {
-        "run_dir": str(run_dir),
-        "checkpoint": str(ckpt_path),
-        "results": results,
-        "progress": progress,
-    }
+    return td3_image.train(cfg, recipe=RECIPE, obs=OBS)
 
 
 @hydra.main(version_base=None, config_path=".", config_name="config_multimodal")
