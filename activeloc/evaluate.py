@@ -225,7 +225,11 @@ def compare(
                 results.append(res)
                 row[m] = res
                 if progress:
-                    progress(f"{sensor} {name} m={m}: {res['final_error_mean']:.3f}")
+                    progress(
+                        f"{sensor} {name} m={m}: {res['final_error_mean']:.3f} / "
+                        f"{res['final_error_std']:.3f} (se {res['final_error_stderr']:.3f}, "
+                        f"{res['decision_ms_per_env_step']:.2f} ms / env-step)"
+                    )
             rows.append(row)
     head = "| sensor | policy | " + " | ".join(f"m={m}" for m in num_targets) + " |"
     lines = [head, "|" + "---|" * (2 + len(num_targets))]
