@@ -32,10 +32,10 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import torch
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.data import Bounded
-from torchrl.modules import MLP, TanhModule, ValueOperator
+from torchrl.modules import MLP, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
 
 __all__ = [
     "OBS_KINDS",
@@ -46,6 +46,8 @@ __all__ = [
     "ImageStateEncoder",
     "make_actor",
     "make_critic",
+    "make_sac_actor",
+    "sac_deterministic_actor",
     "heading_spec",
     "tanh_spec",
     "WrapHeading",
@@ -231,11 +233,13 @@ def _action_features(action: torch.Tensor) -> torch.Tensor:
 
 
 class ImageActorNet(nn.Module):
-    def __init__(self, spec: ModelSpec):
+    def __init__(self, spec: ModelSpec, out_features: int = 1):
         super().__init__()
         self.encoder = ImageStateEncoder(spec)
         self.head = MLP(
-            in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
+            in_features=self.encoder.out_features,
+            out_features=out_features,
+            num_cells=list(spec.hidden),
         )
 
     def forward(self, image, position):
@@ -256,10 +260,12 @@ class ImageCriticNet(nn.Module):
 
 
 class VectorActorNet(nn.Module):
-    def __init__(self, spec: ModelSpec):
+    def __init__(self, spec: ModelSpec, out_features: int = 1):
         super().__init__()
         self.head = MLP(
-            in_features=spec.observation_size(), out_features=1, num_cells=list(spec.hidden)
+            in_features=spec.observation_size(),
+            out_features=out_features,
+            num_cells=list(spec.hidden),
         )
 
     def forward(self, observation):
@@ -293,3 +299,49 @@ def make_critic(spec: ModelSpec, device=None) -> ValueOperator:
     """One critic ``td -> td`` writing ``state_action_value`` (*B, 1); TD3Loss makes the twin."""
     net = ImageCriticNet(spec) if spec.obs == "image" else VectorCriticNet(spec)
     return ValueOperator(net.to(device), in_keys=[*spec.obs_keys, "action"])
+
+
+def make_sac_actor(spec: ModelSpec, device=None) -> ProbabilisticActor:
+    """Stochastic SAC actor: heading ~ TanhNormal(loc, scale) on [-k pi, k pi], ``action`` (*B, 1).
+
+    The network is the TD3 actor's with a second output (the scale), so its deterministic action
+    ``k pi tanh(loc)`` is exactly a TD3 actor's and :func:`sac_deterministic_actor` exports it.
+    The heading is not wrapped here (SACLoss needs the distribution's own support); the env and
+    the critic's (cos, sin) features treat a heading past pi as the same move.
+    """
+    net = ImageActorNet(spec, 2) if spec.obs == "image" else VectorActorNet(spec, 2)
+    module = TensorDictModule(
+        nn.Sequential(net, NormalParamExtractor()).to(device),
+        in_keys=spec.obs_keys,
+        out_keys=["loc", "scale"],
+    )
+    bounds = tanh_spec(spec, device)
+    return ProbabilisticActor(
+        module,
+        in_keys=["loc", "scale"],
+        out_keys=["action"],
+        spec=bounds,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": bounds.space.low, "high": bounds.space.high},
+        return_log_prob=False,
+    )
+
+
+def sac_deterministic_actor(spec: ModelSpec, sac_actor: ProbabilisticActor):
+    """The SAC actor's deterministic policy as a :func:`make_actor` network (a copy).
+
+    ``TanhNormal``'s deterministic sample is ``k pi tanh(loc)``; ``loc`` is the first of the two
+    outputs, so the last layer's first row gives a TD3-shaped actor that checkpoints,
+    :func:`~activeloc.checkpoint.load_actor` and ``activeloc.evaluate`` read unchanged.
+    """
+    src = next(m for m in sac_actor.modules() if isinstance(m, (ImageActorNet, VectorActorNet)))
+    device = next(src.parameters()).device
+    det = make_actor(spec, device)
+    dst = next(m for m in det.modules() if isinstance(m, (ImageActorNet, VectorActorNet)))
+    target = dst.state_dict()
+    state = {
+        k: v[:1].clone() if v.shape != target[k].shape else v.detach().clone()
+        for k, v in src.state_dict().items()
+    }
+    dst.load_state_dict(state)
+    return det

@@ -8,6 +8,7 @@ optimizer -> loop); everything reusable lives here, assembled from TorchRL parts
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import time
@@ -17,11 +18,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
-from torchrl.collectors import Collector
+from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import SoftUpdate, TD3Loss
+from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss
 
 from activeloc.env import EnvParams
 from activeloc.models import ModelSpec, WrapHeading, tanh_spec
@@ -38,12 +39,15 @@ __all__ = [
     "make_train_env",
     "make_model_spec",
     "make_td3_loss",
+    "make_sac_loss",
     "make_exploration",
     "make_collector",
     "make_replay_buffer",
     "make_optimizers",
+    "make_sac_optimizers",
     "to_transitions",
     "td3_update",
+    "sac_update",
     "Evaluator",
     "final_evaluation",
     "plot_history",
@@ -52,6 +56,8 @@ __all__ = [
 LOGGER_BACKENDS = ("wandb", "csv")
 WANDB_MODES = ("offline", "online", "disabled")
 LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
+COLLECTOR_KINDS = ("single", "multi_sync")
+ALGORITHMS = ("td3", "sac")
 TRAIN_EVAL_SEED_OFFSET = 10_000  # periodic evaluation episodes differ from the final ones
 
 
@@ -85,7 +91,7 @@ def _check(cfg, key: str, kind=float, low=None, high=None, low_open=False, choic
     return value
 
 
-def validate_config(cfg: DictConfig, obs: str) -> None:
+def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     """Reject out-of-range values with a message naming the field and what is allowed."""
     from activeloc.planners import PLANNERS
 
@@ -114,6 +120,19 @@ def validate_config(cfg: DictConfig, obs: str) -> None:
             f"collector.total_frames ({total}) must be >= collector.frames_per_batch ({fpb})"
         )
     _check(cfg, "collector.init_random_frames", int, 0)
+    # Older configs have no collector.kind: they mean the single in-process collector.
+    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    if kind not in COLLECTOR_KINDS:
+        raise ConfigError(f"collector.kind must be one of {list(COLLECTOR_KINDS)}, got {kind!r}")
+    if kind == "multi_sync":
+        workers = _check(cfg, "collector.num_workers", int, 1)
+        if fpb % (workers * n_envs):
+            raise ConfigError(
+                f"collector.frames_per_batch ({fpb}) must be a multiple of collector.num_workers"
+                f" x env.num_envs ({workers} x {n_envs}) for collector.kind=multi_sync"
+            )
+    if algorithm not in ALGORITHMS:
+        raise ConfigError(f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}")
     batch = _check(cfg, "optim.batch_size", int, 1)
     size = _check(cfg, "replay_buffer.size", int, 1)
     if size < batch:
@@ -124,13 +143,19 @@ def validate_config(cfg: DictConfig, obs: str) -> None:
     _check(cfg, "optim.gamma", float, 0, 1, low_open=True)
     _check(cfg, "optim.weight_decay", float, 0)
     _check(cfg, "optim.target_update_polyak", float, 0, 1)
-    _check(cfg, "optim.policy_update_delay", int, 1)
-    _check(cfg, "optim.policy_noise", float, 0)
-    _check(cfg, "optim.noise_clip", float, 0)
     _check(cfg, "optim.loss_function", choices=LOSS_FUNCTIONS)
-    _check(cfg, "exploration.std", float, 0)
-    _check(cfg, "exploration.final_scale", float, 0, 1)
-    _check(cfg, "exploration.annealing_frames", int, 1)
+    if algorithm == "td3":
+        _check(cfg, "optim.policy_update_delay", int, 1)
+        _check(cfg, "optim.policy_noise", float, 0)
+        _check(cfg, "optim.noise_clip", float, 0)
+        _check(cfg, "exploration.std", float, 0)
+        _check(cfg, "exploration.final_scale", float, 0, 1)
+        _check(cfg, "exploration.annealing_frames", int, 1)
+    else:
+        _check(cfg, "optim.lr_alpha", float, 0, low_open=True)
+        _check(cfg, "optim.alpha_init", float, 0, low_open=True)
+        if cfg.optim.target_entropy != "auto":
+            _check(cfg, "optim.target_entropy", float)
     _check(cfg, "eval.every_frames", int, 1)
     _check(cfg, "eval.episodes", int, 1)
     _check(cfg, "eval.final_episodes", int, 0)
@@ -289,6 +314,27 @@ def make_td3_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3L
     return loss, SoftUpdate(loss, eps=o.target_update_polyak)
 
 
+def make_sac_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[SACLoss, SoftUpdate]:
+    """SAC (v2: no state-value net) with twin critics, learned temperature, and its SoftUpdate.
+
+    ``target_entropy: auto`` is TorchRL's -dim(action) = -1 nat for the one heading.
+    """
+    o = cfg.optim
+    target = o.target_entropy if o.target_entropy == "auto" else float(o.target_entropy)
+    loss = SACLoss(
+        actor_network=actor,
+        qvalue_network=critic,
+        num_qvalue_nets=2,
+        loss_function=o.loss_function,
+        alpha_init=o.alpha_init,
+        action_spec=tanh_spec(spec, next(actor.parameters()).device),
+        target_entropy=target,
+        delay_qvalue=True,
+    )
+    loss.make_value_estimator(gamma=o.gamma)
+    return loss, SoftUpdate(loss, eps=o.target_update_polyak)
+
+
 def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSequential:
     """The actor followed by Gaussian heading noise, annealed to ``final_scale`` of ``std``.
 
@@ -312,19 +358,49 @@ def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSeque
     return TensorDictSequential(*parts)
 
 
-def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0) -> Collector:
-    """Collects ``frames_per_batch`` frames per iteration until ``total_frames`` (minus done)."""
+def _worker_env(config: dict, seed: int, device: str) -> TransformedEnv:
+    """A training env built in a collector worker process from a plain config dict."""
+    cfg = OmegaConf.create(config)
+    cfg.seed = seed
+    return make_train_env(cfg, make_model_spec(cfg), device)
+
+
+def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
+    """Collects ``frames_per_batch`` frames per iteration until ``total_frames`` (minus done).
+
+    ``collector.kind``: ``single`` steps ``env`` in this process (TorchRL ``Collector``);
+    ``multi_sync`` runs ``collector.num_workers`` processes, each with its own batched env of
+    ``env.num_envs`` envs seeded ``seed + worker``, and returns their frames together
+    (``MultiSyncCollector``, the policy's weights pushed to the workers before each batch);
+    ``env`` then only gives the device, and its generator does not drive collection.
+    """
     c = cfg.collector
-    return Collector(
-        env,
-        policy,
+    kw = dict(
         frames_per_batch=c.frames_per_batch,
         total_frames=max(c.total_frames - frames_done, c.frames_per_batch),
         # A resumed run already has a trained actor: no more uniformly random warm-up.
         init_random_frames=c.init_random_frames if frames_done == 0 else 0,
-        device=env.device,
         # Nothing recurrent in the policy: the env needs no InitTracker / primers.
         auto_register_policy_transforms=False,
+    )
+    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    if kind == "single":
+        return Collector(env, policy, device=env.device, **kw)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    # Worker processes unpickle the factories: partials of a module-level function pickle.
+    factories = [
+        functools.partial(_worker_env, config, cfg.seed + i, str(env.device))
+        for i in range(c.num_workers)
+    ]
+    return MultiSyncCollector(
+        factories,
+        policy,
+        device=env.device,
+        num_threads=cfg.num_threads,
+        # Push the trained weights to the workers before every batch (a CPU policy's weights
+        # are shared memory already; a copy on another device is not).
+        update_at_each_batch=True,
+        **kw,
     )
 
 
@@ -343,6 +419,26 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss):
     return (
         torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
         torch.optim.Adam(critic_params, lr=o.lr_critic, weight_decay=o.weight_decay),
+    )
+
+
+def make_sac_optimizers(cfg: DictConfig, loss: SACLoss):
+    """Adam for the actor; Adam for the twin critics with ``log_alpha`` as a second group.
+
+    Keeping the temperature in the critic optimizer lets the checkpoint's two optimizer states
+    hold all three (the TD3 checkpoint format has an actor and a critic optimizer).
+    """
+    o = cfg.optim
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    return (
+        torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
+        torch.optim.Adam(
+            [
+                {"params": critic_params, "lr": o.lr_critic, "weight_decay": o.weight_decay},
+                {"params": [loss.log_alpha], "lr": o.lr_alpha, "weight_decay": 0.0},
+            ]
+        ),
     )
 
 
@@ -375,6 +471,29 @@ def td3_update(loss, target_updater, optim_actor, optim_critic, sample, update_a
 
 
 # ------------------------------------------------------------------------------- evaluation
+def sac_update(loss, target_updater, optim_actor, optim_critic, sample) -> dict:
+    """One SAC step: actor, twin critics and temperature from one sample, then the targets.
+
+    ``optim_critic`` also holds ``log_alpha`` (its own param group): the three losses touch
+    disjoint parameters (the actor loss reads detached critics), so one backward serves all.
+    """
+    out = loss(sample)
+    total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]
+    optim_actor.zero_grad(set_to_none=True)
+    optim_critic.zero_grad(set_to_none=True)
+    total.backward()
+    optim_actor.step()
+    optim_critic.step()
+    target_updater.step()
+    return {
+        "train/q_loss": out["loss_qvalue"].detach(),
+        "train/actor_loss": out["loss_actor"].detach(),
+        "train/alpha_loss": out["loss_alpha"].detach(),
+        "train/alpha": out["alpha"].detach(),
+        "train/entropy": out["entropy"].detach(),
+    }
+
+
 def _eval_config(cfg: DictConfig, episodes: int, seed: int, device, policy="td3", checkpoint=None):
     from activeloc.evaluate import EvalConfig
 
@@ -457,25 +576,28 @@ class Evaluator:
         return path
 
 
-def final_evaluation(cfg: DictConfig, checkpoint: Path, device, run_dir: Path) -> dict:
+def final_evaluation(
+    cfg: DictConfig, checkpoint: Path, device, run_dir: Path, label: str = "td3"
+) -> dict:
     """The harness on ``eval.final_episodes`` episodes for the checkpoint and each baseline.
 
     Identical to ``python -m activeloc.evaluate --policy td3 --checkpoint ... --seed eval.seed``
-    with the training env's settings; writes ``results.json`` and ``results.md``.
+    with the training env's settings; writes ``results.json`` and ``results.md``, where the
+    checkpoint's row is named ``label`` (``sac`` for the SAC recipe).
     """
     import json
 
     from activeloc.evaluate import evaluate
 
     results = {}
-    for name in ["td3", *cfg.eval.baselines]:
+    for name in [label, *cfg.eval.baselines]:
         ecfg = _eval_config(
             cfg,
             cfg.eval.final_episodes,
             cfg.eval.seed,
             device,
-            policy=name,
-            checkpoint=str(checkpoint) if name == "td3" else None,
+            policy="td3" if name == label else name,  # "td3": the harness's checkpoint actor
+            checkpoint=str(checkpoint) if name == label else None,
         )
         res = evaluate(ecfg)
         res.pop("config", None)

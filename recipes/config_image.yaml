@@ -42,6 +42,8 @@ collector:
   total_frames: 24_000  # env steps over all envs (a frame = one env step)
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
+  kind: single  # single: one process steps the batched env; multi_sync: MultiSyncCollector
+  num_workers: 2  # multi_sync only: processes, each with its own env.num_envs envs
 
 replay_buffer:
   size: 200_000  # transitions (2 KiB each with 32 px uint8 images: 0.4 GiB)

@@ -38,6 +38,8 @@ collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
+  kind: single  # single: one process steps the batched env; multi_sync: MultiSyncCollector
+  num_workers: 2  # multi_sync only: processes, each with its own env.num_envs envs
 
 replay_buffer:
   size: 1_000_000  # transitions (~100 bytes each: 0.1 GiB)

@@ -1,0 +1,82 @@
+# SAC on the paper's multimodal vector (the TD3 multimodal recipe with TorchRL's SACLoss):
+#   python recipes/sac_multimodal.py [key=value ...]
+#
+# Same env, observation, networks (the actor's head has a second output, the TanhNormal scale),
+# logging, evaluation and checkpoints as config_multimodal.yaml; the optim block differs
+# (temperature instead of TD3's target smoothing and delay) and there is no exploration block:
+# the stochastic actor explores by itself. CPU default, the TD3 multimodal budget.
+
+seed: 0  # seeds torch and the training env (the evaluation episodes have their own seed)
+device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:1, ...
+resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
+run_dir: null  # output folder; null: runs/sac_multimodal-<date>-<time>
+num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine; null: torch's default
+
+env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same settings
+  num_targets: 2  # m, targets to localize
+  sensor: bearing  # bearing (sigma 0.2 rad) or range (sigma 1)
+  grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
+  max_steps: 50  # episode length (paper: 50)
+  target_motion: static  # static or brownian (per-step covariance 0.1 I)
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  num_envs: 16  # envs stepped as one batch by the collector
+  extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
+
+model:  # networks (activeloc.models.ModelSpec)
+  obs: multimodal  # fixed by the recipe: the actor sees the observation vector
+  hidden: [256, 256]  # actor and critic MLP heads
+  heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
+                      # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
+  normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
+  bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
+
+collector:
+  total_frames: 48_000  # env steps over all envs (a frame = one env step)
+  frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
+  init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
+  kind: single  # single: one process steps the batched env; multi_sync: MultiSyncCollector
+  num_workers: 2  # multi_sync only: processes, each with its own env.num_envs envs
+
+replay_buffer:
+  size: 1_000_000  # transitions (~100 bytes each: 0.1 GiB)
+
+optim:
+  batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)
+  utd_ratio: 0.5  # gradient updates per collected frame (80 per batch of 160)
+  learning_starts: 1_000  # no update before the buffer holds this many transitions
+  lr_actor: 1.0e-3  # Adam
+  lr_critic: 1.0e-3  # Adam
+  weight_decay: 0.0  # Adam L2 penalty
+  gamma: 0.95  # discount; the 50-step error reward pays off within ~20 steps
+  loss_function: l2  # critic loss: l2, l1 or smooth_l1
+  target_update_polyak: 0.995  # SoftUpdate: target <- 0.995 target + 0.005 online
+  lr_alpha: 3.0e-4  # Adam on log(alpha), the entropy temperature
+  alpha_init: 1.0  # initial temperature
+  target_entropy: auto  # auto: -1 nat (minus the action dimension); or a number
+
+eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
+  every_frames: 6_000  # evaluate the deterministic actor every this many frames
+  episodes: 32  # episodes per periodic evaluation
+  final_episodes: 100  # episodes of the final evaluation (results.json / results.md); 0: skip
+  seed: 0  # seed of the final evaluation (same as python -m activeloc.evaluate --seed 0)
+  baselines: [random, greedy-local]  # planners scored next to the actor in the final evaluation
+
+checkpoint:
+  every_frames: 6_000  # write <run>/checkpoints/last.pt (atomically) every this many frames
+
+logger:
+  backends: [wandb, csv]  # any of wandb, csv
+  wandb_mode: offline  # offline (default: no account, no network), online, or disabled
+  project: activeloc  # wandb project
+  exp_name: null  # wandb run name; null: the run folder's name
+  progress_bar: true  # tqdm bar with frames, episode reward and the latest evaluation error
+  episode_figures: true  # save (and log to wandb) a figure of one evaluation episode per eval
+
+defaults:
+  - _self_
+  - override hydra/job_logging: none  # our own logging; hydra writes nothing to disk
+
+hydra:
+  run:
+    dir: .
+  output_subdir: null
