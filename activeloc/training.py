@@ -51,6 +51,8 @@ __all__ = [
     "Evaluator",
     "final_evaluation",
     "plot_history",
+    "finish_run",
+    "run_or_exit",
 ]
 
 LOGGER_BACKENDS = ("wandb", "csv")
@@ -641,3 +643,37 @@ def plot_history(history: dict, path: Path) -> None:
             ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+
+
+def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, label="td3") -> dict:
+    """A recipe's ending, after its final checkpoint: curves, final evaluation, summary."""
+    plot_history(logger.history, run_dir / "plots" / "training_curves.png")
+    results = {}
+    if cfg.eval.final_episodes > 0:
+        results = final_evaluation(cfg, ckpt_path, device, run_dir, label=label)
+        print((run_dir / "results.md").read_text())
+    logger.close()
+    print(
+        f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy td3 "
+        f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
+        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
+    )
+    return {
+        "run_dir": str(run_dir),
+        "checkpoint": str(ckpt_path),
+        "results": results,
+        "progress": progress,
+    }
+
+
+def run_or_exit(train, cfg) -> None:
+    """Run a recipe's ``train(cfg)``; bad configs and checkpoints exit 2 with a one-line error."""
+    import sys
+
+    from activeloc.checkpoint import CheckpointError
+
+    try:
+        train(cfg)
+    except (ConfigError, CheckpointError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)

@@ -19,7 +19,6 @@ The checkpoint is the TD3 format: its ``actor`` is the SAC actor's deterministic
 
 from __future__ import annotations
 
-import sys
 import time
 
 import hydra
@@ -28,7 +27,6 @@ import tqdm
 
 from activeloc import checkpoint as C
 from activeloc import training as T
-from activeloc.checkpoint import CheckpointError
 from activeloc.models import make_critic, make_sac_actor, sac_deterministic_actor
 
 RECIPE, OBS, ALGO = "sac_multimodal", "multimodal", "sac"
@@ -128,32 +126,12 @@ def train(cfg) -> dict:
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()
-    T.plot_history(logger.history, run_dir / "plots" / "training_curves.png")
-    results = {}
-    if cfg.eval.final_episodes > 0:
-        results = T.final_evaluation(cfg, ckpt_path, device, run_dir, label=ALGO)
-        print((run_dir / "results.md").read_text())
-    logger.close()
-    print(
-        f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy td3 "
-        f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
-        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
-    )
-    return {
-        "run_dir": str(run_dir),
-        "checkpoint": str(ckpt_path),
-        "results": results,
-        "progress": progress,
-    }
+    return T.finish_run(cfg, run_dir, ckpt_path, logger, device, progress, label=ALGO)
 
 
 @hydra.main(version_base=None, config_path=".", config_name="config_sac_multimodal")
 def main(cfg) -> None:
-    try:
-        train(cfg)
-    except (T.ConfigError, CheckpointError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    T.run_or_exit(train, cfg)
 
 
 if __name__ == "__main__":

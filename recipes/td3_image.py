@@ -14,7 +14,6 @@ is TorchRL's TD3: collect a batch with a noisy actor, store its transitions, run
 
 from __future__ import annotations
 
-import sys
 import time
 
 import hydra
@@ -23,7 +22,6 @@ import tqdm
 
 from activeloc import checkpoint as C
 from activeloc import training as T
-from activeloc.checkpoint import CheckpointError
 from activeloc.models import make_actor, make_critic
 
 RECIPE, OBS = "td3_image", "image"
@@ -129,32 +127,12 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()
-    T.plot_history(logger.history, run_dir / "plots" / "training_curves.png")
-    results = {}
-    if cfg.eval.final_episodes > 0:
-        results = T.final_evaluation(cfg, ckpt_path, device, run_dir)
-        print((run_dir / "results.md").read_text())
-    logger.close()
-    print(
-        f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy td3 "
-        f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
-        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
-    )
-    return {
-        "run_dir": str(run_dir),
-        "checkpoint": str(ckpt_path),
-        "results": results,
-        "progress": progress,
-    }
+    return T.finish_run(cfg, run_dir, ckpt_path, logger, device, progress)
 
 
 @hydra.main(version_base=None, config_path=".", config_name="config_image")
 def main(cfg) -> None:
-    try:
-        train(cfg)
-    except (T.ConfigError, CheckpointError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    T.run_or_exit(train, cfg)
 
 
 if __name__ == "__main__":

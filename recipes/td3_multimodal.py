@@ -27,7 +27,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import td3_image  # noqa: E402
 
 from activeloc import training as T  # noqa: E402
-from activeloc.checkpoint import CheckpointError  # noqa: E402
 
 RECIPE, OBS = "td3_multimodal", "multimodal"
 
@@ -38,11 +37,7 @@ def train(cfg) -> dict:
 
 @hydra.main(version_base=None, config_path=".", config_name="config_multimodal")
 def main(cfg) -> None:
-    try:
-        train(cfg)
-    except (T.ConfigError, CheckpointError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    T.run_or_exit(train, cfg)
 
 
 if __name__ == "__main__":
