@@ -1,6 +1,6 @@
 """Roll out the env with uniformly random headings and print the final localization error.
 
-    python -m activeloc.demo --num-targets 4 --sensor bearing --episodes 8
+python -m activeloc.demo --num-targets 4 --sensor bearing --episodes 8
 """
 
 from __future__ import annotations

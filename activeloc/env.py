@@ -282,8 +282,16 @@ class ActiveLocalizationEnv(EnvBase):
     def _observe(self, log_belief, robot, targets, z, need_image_mean):
         p = self.params
         return self._measure_fn(
-            log_belief, robot, z, self._xs, self._ys, self.sensor, p.sigma, p.area_size,
-            p.estimator, need_image_mean,
+            log_belief,
+            robot,
+            z,
+            self._xs,
+            self._ys,
+            self.sensor,
+            p.sigma,
+            p.area_size,
+            p.estimator,
+            need_image_mean,
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -325,7 +333,9 @@ class ActiveLocalizationEnv(EnvBase):
             raise ValueError("action (heading, radians) must be finite; got NaN or inf")
         heading = wrap_angle(action[..., 0])
         robot = move_robot(
-            tensordict.get("robot_position"), heading, p.step_size,
+            tensordict.get("robot_position"),
+            heading,
+            p.step_size,
             p.area_size if p.clamp_robot else None,
         )
         targets = self.motion.step(tensordict.get("target_position"), p.area_size, self.rng)
