@@ -190,7 +190,23 @@ def _check_options(options, allowed):
         raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: {list(allowed)}")
 
 
-class ActiveLocalizationGymEnv(gymnasium.Env):
+class _CoreAccess:
+    """What both adapters expose of the shared :class:`_Core`."""
+
+    _core: _Core
+
+    @property
+    def params(self):
+        """The env's :class:`~activeloc.env.EnvParams`."""
+        return self._core.params
+
+    @property
+    def torchrl_env(self):
+        """The (batched) ``TransformedEnv`` underneath."""
+        return self._core.env
+
+
+class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
     """One :class:`~activeloc.env.ActiveLocalizationEnv` as a ``gymnasium.Env`` (batch ``()``).
 
     Args:
@@ -227,16 +243,6 @@ class ActiveLocalizationGymEnv(gymnasium.Env):
         self.observation_space = self._core.observation_space
         self.action_space = self._core.action_space
 
-    @property
-    def params(self):
-        """The env's :class:`~activeloc.env.EnvParams`."""
-        return self._core.params
-
-    @property
-    def torchrl_env(self):
-        """The ``TransformedEnv`` underneath."""
-        return self._core.env
-
     def _info(self) -> dict:
         info = self._core.info(self._core.state)
         info["mean_localization_error"] = float(info["mean_localization_error"])
@@ -266,7 +272,7 @@ class ActiveLocalizationGymEnv(gymnasium.Env):
         return self._core.render(None, self.render_size)
 
 
-class ActiveLocalizationVectorEnv(VectorEnv):
+class ActiveLocalizationVectorEnv(_CoreAccess, VectorEnv):
     """``num_envs`` envs as one batched TorchRL env (``batch_size=(num_envs,)``); NEXT_STEP reset.
 
     Takes the keywords of :class:`ActiveLocalizationGymEnv`. ``reset(options={"reset_mask":
@@ -307,16 +313,6 @@ class ActiveLocalizationVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         # Sub-envs whose episode ended at the last step; the next step resets them (NEXT_STEP).
         self._autoreset = np.zeros(num_envs, dtype=bool)
-
-    @property
-    def params(self):
-        """The env's :class:`~activeloc.env.EnvParams`."""
-        return self._core.params
-
-    @property
-    def torchrl_env(self):
-        """The batched ``TransformedEnv`` underneath."""
-        return self._core.env
 
     def _info(self) -> dict:
         info = self._core.info(self._core.state)
