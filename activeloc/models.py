@@ -1,4 +1,8 @@
-"""Actor and twin-critic networks for TD3 on the belief image or the multimodal vector.
+"""Actor, twin-critic and state-value networks on the belief image or the multimodal vector.
+
+TD3 uses :func:`make_actor` and :func:`make_critic`; SAC :func:`make_sac_actor` (TanhNormal) and
+:func:`make_critic`; PPO :func:`make_ppo_actor` (the SAC actor writing its log-probability) and
+:func:`make_value` (V(s), no action input).
 
 =============  ==========================================  ===================================
 obs            actor reads                                 critic reads
@@ -24,6 +28,7 @@ Example::
     spec = ModelSpec(obs="image", image_size=32, num_targets=2)
     actor = make_actor(spec)     # td -> td with "action"
     critic = make_critic(spec)   # td -> td with "state_action_value"
+    value = make_value(spec)     # td -> td with "state_value"
 """
 
 from __future__ import annotations
@@ -47,6 +52,8 @@ __all__ = [
     "make_actor",
     "make_critic",
     "make_sac_actor",
+    "make_ppo_actor",
+    "make_value",
     "sac_deterministic_actor",
     "heading_spec",
     "tanh_spec",
@@ -301,17 +308,28 @@ def make_critic(spec: ModelSpec, device=None) -> ValueOperator:
     return ValueOperator(net.to(device), in_keys=[*spec.obs_keys, "action"])
 
 
-def make_sac_actor(spec: ModelSpec, device=None) -> ProbabilisticActor:
+class _Chain(nn.Sequential):
+    """``nn.Sequential`` whose first module takes several inputs (the image net takes two)."""
+
+    def forward(self, *inputs):
+        x = self[0](*inputs)
+        for module in self[1:]:
+            x = module(x)
+        return x
+
+
+def make_sac_actor(spec: ModelSpec, device=None, return_log_prob=False) -> ProbabilisticActor:
     """Stochastic SAC actor: heading ~ TanhNormal(loc, scale) on [-k pi, k pi], ``action`` (*B, 1).
 
     The network is the TD3 actor's with a second output (the scale), so its deterministic action
     ``k pi tanh(loc)`` is exactly a TD3 actor's and :func:`sac_deterministic_actor` exports it.
     The heading is not wrapped here (SACLoss needs the distribution's own support); the env and
     the critic's (cos, sin) features treat a heading past pi as the same move.
+    ``return_log_prob=True`` also writes ``action_log_prob`` (what PPO's ratio needs).
     """
     net = ImageActorNet(spec, 2) if spec.obs == "image" else VectorActorNet(spec, 2)
     module = TensorDictModule(
-        nn.Sequential(net, NormalParamExtractor()).to(device),
+        _Chain(net, NormalParamExtractor()).to(device),
         in_keys=spec.obs_keys,
         out_keys=["loc", "scale"],
     )
@@ -323,8 +341,52 @@ def make_sac_actor(spec: ModelSpec, device=None) -> ProbabilisticActor:
         spec=bounds,
         distribution_class=TanhNormal,
         distribution_kwargs={"low": bounds.space.low, "high": bounds.space.high},
-        return_log_prob=False,
+        return_log_prob=return_log_prob,
     )
+
+
+def make_ppo_actor(spec: ModelSpec, device=None) -> ProbabilisticActor:
+    """The PPO actor: :func:`make_sac_actor`'s TanhNormal heading, writing ``action_log_prob``.
+
+    Same network and layout as the SAC actor, so :func:`sac_deterministic_actor` exports its
+    deterministic policy ``k pi tanh(loc)`` as a TD3-shaped actor for checkpoints and evaluation.
+    """
+    return make_sac_actor(spec, device, return_log_prob=True)
+
+
+class ImageValueNet(nn.Module):
+    """(image, position) -> V(s) (*B, 1): its own :class:`ImageStateEncoder` and an MLP head."""
+
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.encoder = ImageStateEncoder(spec)
+        self.head = MLP(
+            in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, image, position):
+        return self.head(self.encoder(image, position))
+
+
+class VectorValueNet(nn.Module):
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        self.head = MLP(
+            in_features=spec.observation_size(), out_features=1, num_cells=list(spec.hidden)
+        )
+
+    def forward(self, observation):
+        return self.head(observation)
+
+
+def make_value(spec: ModelSpec, device=None) -> ValueOperator:
+    """State-value net ``td -> td`` writing ``state_value`` (*B, 1), for PPO's critic and GAE.
+
+    It reads what the actor reads (no action) and has its own encoder: the actor's and the value's
+    gradients never mix, and the actor exports alone.
+    """
+    net = ImageValueNet(spec) if spec.obs == "image" else VectorValueNet(spec)
+    return ValueOperator(net.to(device), in_keys=list(spec.obs_keys))
 
 
 def sac_deterministic_actor(spec: ModelSpec, sac_actor: ProbabilisticActor):
