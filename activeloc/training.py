@@ -1,14 +1,16 @@
-"""Building blocks of the TD3 recipes (``recipes/td3_*.py``): ``make_*`` factories and helpers.
+"""Building blocks of the recipes (``recipes/*.py``): ``make_*`` factories and helpers.
 
 The recipes read top to bottom (config -> logger -> env -> model -> loss -> collector -> buffer ->
 optimizer -> loop); everything reusable lives here, assembled from TorchRL parts: ``TD3Loss``,
-``SoftUpdate``, ``AdditiveGaussianModule``, ``Collector``, ``TensorDictReplayBuffer`` over a
+``SACLoss``, ``ClipPPOLoss`` with ``GAE``, ``SoftUpdate``, ``AdditiveGaussianModule``,
+``Collector`` / ``MultiSyncCollector`` / ``RayCollector``, ``TensorDictReplayBuffer`` over a
 ``LazyTensorStorage``, and TorchRL's ``WandbLogger`` / ``CSVLogger``.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.util
 import math
 import os
 import time
@@ -22,7 +24,8 @@ from torchrl.collectors import Collector, MultiSyncCollector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs import RewardSum, TransformedEnv
 from torchrl.modules import AdditiveGaussianModule
-from torchrl.objectives import SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate, TD3Loss
+from torchrl.objectives.value import GAE
 
 from activeloc.env import EnvParams
 from activeloc.models import ModelSpec, WrapHeading, tanh_spec
@@ -40,14 +43,19 @@ __all__ = [
     "make_model_spec",
     "make_td3_loss",
     "make_sac_loss",
+    "make_ppo_loss",
     "make_exploration",
     "make_collector",
     "make_replay_buffer",
     "make_optimizers",
     "make_sac_optimizers",
+    "make_ppo_optimizers",
+    "to_rollout",
     "to_transitions",
+    "minibatches",
     "td3_update",
     "sac_update",
+    "ppo_update",
     "Evaluator",
     "final_evaluation",
     "plot_history",
@@ -58,8 +66,20 @@ __all__ = [
 LOGGER_BACKENDS = ("wandb", "csv")
 WANDB_MODES = ("offline", "online", "disabled")
 LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
-COLLECTOR_KINDS = ("single", "multi_sync")
-ALGORITHMS = ("td3", "sac")
+COLLECTOR_KINDS = ("single", "multi_sync", "ray")
+ALGORITHMS = ("td3", "sac", "ppo")
+# collector.kind=ray fields that older configs lack: their defaults (see make_collector).
+RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
+# ClipPPOLoss outputs logged by the PPO recipe, as (our name, TorchRL's key).
+PPO_METRICS = (
+    ("actor_loss", "loss_objective"),
+    ("value_loss", "loss_critic"),
+    ("entropy_loss", "loss_entropy"),
+    ("entropy", "entropy"),
+    ("kl_approx", "kl_approx"),
+    ("clip_fraction", "clip_fraction"),
+    ("explained_variance", "explained_variance"),
+)
 TRAIN_EVAL_SEED_OFFSET = 10_000  # periodic evaluation episodes differ from the final ones
 
 
@@ -68,9 +88,11 @@ class ConfigError(ValueError):
 
 
 # ------------------------------------------------------------------------------ configuration
-def _check(cfg, key: str, kind=float, low=None, high=None, low_open=False, choices=None):
-    """Return ``cfg.<key>`` if it is of ``kind`` within [low, high] (or in ``choices``)."""
-    value = OmegaConf.select(cfg, key)
+def _check(
+    cfg, key: str, kind=float, low=None, high=None, low_open=False, choices=None, default=None
+):
+    """Return ``cfg.<key>`` (``default`` if absent) if of ``kind`` in [low, high] or ``choices``."""
+    value = OmegaConf.select(cfg, key, default=default)
     if choices is not None:
         if value not in choices:
             raise ConfigError(f"{key} must be one of {list(choices)}, got {value!r}")
@@ -97,6 +119,8 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     """Reject out-of-range values with a message naming the field and what is allowed."""
     from activeloc.planners import PLANNERS
 
+    if algorithm not in ALGORITHMS:
+        raise ConfigError(f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}")
     if cfg.model.obs != obs:
         raise ConfigError(f"model.obs must be {obs!r} for this recipe, got {cfg.model.obs!r}")
     _check(cfg, "seed", int, 0)
@@ -121,20 +145,65 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         raise ConfigError(
             f"collector.total_frames ({total}) must be >= collector.frames_per_batch ({fpb})"
         )
-    _check(cfg, "collector.init_random_frames", int, 0)
+    random_frames = _check(cfg, "collector.init_random_frames", int, 0)
+    if algorithm == "ppo" and random_frames:
+        raise ConfigError(
+            "collector.init_random_frames must be 0 for PPO (uniformly random headings have no "
+            f"log-probability under the actor for its ratio), got {random_frames}"
+        )
+    _validate_collector(cfg, fpb, n_envs)
+    if algorithm == "ppo":
+        _validate_ppo(cfg, fpb)
+    else:
+        _validate_off_policy(cfg, algorithm)
+    _check(cfg, "eval.every_frames", int, 1)
+    _check(cfg, "eval.episodes", int, 1)
+    _check(cfg, "eval.final_episodes", int, 0)
+    _check(cfg, "eval.seed", int, 0)
+    for name in cfg.eval.baselines:
+        if name not in PLANNERS:
+            raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
+    _check(cfg, "checkpoint.every_frames", int, 1)
+    for name in cfg.logger.backends:
+        if name not in LOGGER_BACKENDS:
+            raise ConfigError(
+                f"logger.backends entries must be in {list(LOGGER_BACKENDS)}, got {name!r}"
+            )
+    _check(cfg, "logger.wandb_mode", choices=WANDB_MODES)
+
+
+def _validate_collector(cfg, fpb: int, n_envs: int) -> None:
     # Older configs have no collector.kind: they mean the single in-process collector.
     kind = OmegaConf.select(cfg, "collector.kind", default="single")
     if kind not in COLLECTOR_KINDS:
         raise ConfigError(f"collector.kind must be one of {list(COLLECTOR_KINDS)}, got {kind!r}")
-    if kind == "multi_sync":
-        workers = _check(cfg, "collector.num_workers", int, 1)
-        if fpb % (workers * n_envs):
-            raise ConfigError(
-                f"collector.frames_per_batch ({fpb}) must be a multiple of collector.num_workers"
-                f" x env.num_envs ({workers} x {n_envs}) for collector.kind=multi_sync"
-            )
-    if algorithm not in ALGORITHMS:
-        raise ConfigError(f"algorithm must be one of {list(ALGORITHMS)}, got {algorithm!r}")
+    if kind == "single":
+        return
+    workers = _check(cfg, "collector.num_workers", int, 1)
+    if fpb % (workers * n_envs):
+        raise ConfigError(
+            f"collector.frames_per_batch ({fpb}) must be a multiple of collector.num_workers"
+            f" x env.num_envs ({workers} x {n_envs}) for collector.kind={kind}"
+        )
+    if kind != "ray":
+        return
+    address = _ray_settings(cfg)["ray_address"]
+    if address is not None and (not isinstance(address, str) or not address.strip()):
+        raise ConfigError(
+            "collector.ray_address must be null (start a local Ray cluster), 'auto' (the cluster "
+            f"this node belongs to) or an address such as ray://head:10001, got {address!r}"
+        )
+    for key, low_open in (("cpus_per_worker", True), ("gpus_per_worker", False)):
+        default = RAY_DEFAULTS[key]
+        _check(cfg, f"collector.{key}", float, 0, low_open=low_open, default=default)
+    if importlib.util.find_spec("ray") is None:
+        raise ConfigError(
+            "collector.kind=ray needs the ray package: pip install -e '.[ray]' or pip install ray"
+        )
+
+
+def _validate_off_policy(cfg, algorithm: str) -> None:
+    """TD3 and SAC: replay buffer, update ratio, target networks, exploration / temperature."""
     batch = _check(cfg, "optim.batch_size", int, 1)
     size = _check(cfg, "replay_buffer.size", int, 1)
     if size < batch:
@@ -158,20 +227,32 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         _check(cfg, "optim.alpha_init", float, 0, low_open=True)
         if cfg.optim.target_entropy != "auto":
             _check(cfg, "optim.target_entropy", float)
-    _check(cfg, "eval.every_frames", int, 1)
-    _check(cfg, "eval.episodes", int, 1)
-    _check(cfg, "eval.final_episodes", int, 0)
-    _check(cfg, "eval.seed", int, 0)
-    for name in cfg.eval.baselines:
-        if name not in PLANNERS:
-            raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
-    _check(cfg, "checkpoint.every_frames", int, 1)
-    for name in cfg.logger.backends:
-        if name not in LOGGER_BACKENDS:
-            raise ConfigError(
-                f"logger.backends entries must be in {list(LOGGER_BACKENDS)}, got {name!r}"
-            )
-    _check(cfg, "logger.wandb_mode", choices=WANDB_MODES)
+
+
+def _validate_ppo(cfg, fpb: int) -> None:
+    """PPO: on-policy epochs over the collected batch, GAE, the clipped objective."""
+    for key in ("lr_actor", "lr_critic", "clip_epsilon", "critic_coeff", "reward_scale"):
+        _check(cfg, f"optim.{key}", float, 0, low_open=True)
+    _check(cfg, "optim.gamma", float, 0, 1, low_open=True)
+    _check(cfg, "optim.gae_lambda", float, 0, 1)
+    _check(cfg, "optim.weight_decay", float, 0)
+    _check(cfg, "optim.entropy_coeff", float, 0)
+    _check(cfg, "optim.loss_function", choices=LOSS_FUNCTIONS)
+    _check(cfg, "optim.ppo_epochs", int, 1)
+    _check(cfg, "optim.normalize_advantage", choices=(True, False))
+    if cfg.optim.max_grad_norm is not None:
+        _check(cfg, "optim.max_grad_norm", float, 0, low_open=True)
+    mb = _check(cfg, "optim.minibatch_size", int, 1)
+    if fpb % mb:
+        raise ConfigError(
+            f"optim.minibatch_size ({mb}) must divide collector.frames_per_batch ({fpb}): "
+            "each epoch splits the collected batch into equal minibatches"
+        )
+
+
+def _ray_settings(cfg) -> dict:
+    """``collector.ray_address`` / ``cpus_per_worker`` / ``gpus_per_worker``, defaults filled."""
+    return {k: OmegaConf.select(cfg, f"collector.{k}", default=v) for k, v in RAY_DEFAULTS.items()}
 
 
 def resolve_device(name) -> torch.device:
@@ -337,6 +418,28 @@ def make_sac_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[SACL
     return loss, SoftUpdate(loss, eps=o.target_update_polyak)
 
 
+def make_ppo_loss(cfg: DictConfig, actor, value) -> tuple[ClipPPOLoss, GAE]:
+    """PPO's clipped surrogate, value and entropy terms, and the GAE that feeds it advantages.
+
+    ``GAE`` writes ``advantage`` and ``value_target`` into a collected (N, T) batch (run it under
+    ``no_grad`` once per batch); ``ClipPPOLoss`` then reads them from each minibatch and
+    recomputes the actor's log-probability of the collected ``action`` for the ratio.
+    """
+    o = cfg.optim
+    loss = ClipPPOLoss(
+        actor_network=actor,
+        critic_network=value,
+        clip_epsilon=o.clip_epsilon,
+        entropy_bonus=o.entropy_coeff > 0,
+        entropy_coeff=o.entropy_coeff,
+        critic_coeff=o.critic_coeff,
+        loss_critic_type=o.loss_function,
+        normalize_advantage=o.normalize_advantage,
+    )
+    gae = GAE(gamma=o.gamma, lmbda=o.gae_lambda, value_network=value, average_gae=False)
+    return loss, gae
+
+
 def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSequential:
     """The actor followed by Gaussian heading noise, annealed to ``final_scale`` of ``std``.
 
@@ -364,6 +467,8 @@ def _worker_env(config: dict, seed: int, device: str) -> TransformedEnv:
     """A training env built in a collector worker process from a plain config dict."""
     cfg = OmegaConf.create(config)
     cfg.seed = seed
+    if cfg.num_threads:  # a Ray worker starts with torch's default thread count
+        torch.set_num_threads(cfg.num_threads)
     return make_train_env(cfg, make_model_spec(cfg), device)
 
 
@@ -374,7 +479,13 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
     ``multi_sync`` runs ``collector.num_workers`` processes, each with its own batched env of
     ``env.num_envs`` envs seeded ``seed + worker``, and returns their frames together
     (``MultiSyncCollector``, the policy's weights pushed to the workers before each batch);
-    ``env`` then only gives the device, and its generator does not drive collection.
+    ``ray`` does the same with ``num_workers`` Ray actors (TorchRL's ``RayCollector``, synchronous,
+    one in-process ``Collector`` per actor, weights sent before each batch), on a local Ray
+    cluster started here (``collector.ray_address: null``) or on an existing one (``auto``,
+    ``ray://head:10001``), each actor reserving ``cpus_per_worker`` CPUs and
+    ``gpus_per_worker`` GPUs (its env on the training device only when that is > 0, else on
+    the CPU). For both, ``env`` only gives the device, and its generator does not drive
+    collection; batches are (num_workers, num_envs, T).
     """
     c = cfg.collector
     kw = dict(
@@ -389,6 +500,8 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
     if kind == "single":
         return Collector(env, policy, device=env.device, **kw)
     config = OmegaConf.to_container(cfg, resolve=True)
+    if kind == "ray":
+        return _ray_collector(cfg, config, env.device, policy, kw)
     # Worker processes unpickle the factories: partials of a module-level function pickle.
     factories = [
         functools.partial(_worker_env, config, cfg.seed + i, str(env.device))
@@ -404,6 +517,41 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
         update_at_each_batch=True,
         **kw,
     )
+
+
+def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
+    """``RayCollector`` over ``collector.num_workers`` actors; see :func:`make_collector`."""
+    from torchrl.collectors.distributed import RayCollector
+
+    c, ray = cfg.collector, _ray_settings(cfg)
+    worker_device = str(device) if ray["gpus_per_worker"] > 0 else "cpu"
+    factories = [
+        functools.partial(_worker_env, config, cfg.seed + i, worker_device)
+        for i in range(c.num_workers)
+    ]
+    if ray["ray_address"] is None:  # a fresh local cluster, sized so that every actor fits
+        cpus = max(os.cpu_count() or 1, math.ceil(c.num_workers * ray["cpus_per_worker"]))
+        init = {"address": "local", "num_cpus": cpus, "include_dashboard": False}
+    else:
+        init = {"address": ray["ray_address"]}
+    collector = RayCollector(
+        factories,
+        policy,
+        collector_class=Collector,
+        # The single collector's keyword, for the collector inside each actor.
+        collector_kwargs={"auto_register_policy_transforms": kw["auto_register_policy_transforms"]},
+        ray_init_config={**init, "ignore_reinit_error": True, "log_to_driver": False},
+        remote_configs={"num_cpus": ray["cpus_per_worker"], "num_gpus": ray["gpus_per_worker"]},
+        sync=True,  # one batch = every actor's frames, all from the same weights
+        update_after_each_batch=True,
+        device=worker_device,
+        storing_device=worker_device,
+        frames_per_batch=kw["frames_per_batch"],
+        total_frames=kw["total_frames"],
+        init_random_frames=kw["init_random_frames"],
+    )
+    collector.update_policy_weights_()  # the actors start from the driver's weights
+    return collector
 
 
 def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
@@ -444,15 +592,38 @@ def make_sac_optimizers(cfg: DictConfig, loss: SACLoss):
     )
 
 
-def to_transitions(batch: TensorDictBase, obs_keys) -> TensorDictBase:
-    """Flatten a collected (N, T) batch to (N * T,) transitions holding only what TD3 reads.
+def make_ppo_optimizers(cfg: DictConfig, loss: ClipPPOLoss):
+    """Adam for the actor and Adam for the value net (the TD3 checkpoint's two optimizers)."""
+    o = cfg.optim
+    actor_params = list(loss.actor_network_params.flatten_keys().values())
+    value_params = list(loss.critic_network_params.flatten_keys().values())
+    return (
+        torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
+        torch.optim.Adam(value_params, lr=o.lr_critic, weight_decay=o.weight_decay),
+    )
+
+
+def to_rollout(batch: TensorDictBase, obs_keys, extra=()) -> TensorDictBase:
+    """A collected batch, same shape, holding only the observations, action and ``extra`` keys.
 
     Selecting keys drops ``log_belief`` (m x G x G floats per state, at the root and under
-    ``"next"``), the truth and the env bookkeeping, so a transition costs two observations.
+    ``"next"``), the truth and the env bookkeeping, so a step costs two observations.
     """
-    keys = [*obs_keys, "action"]
+    keys = [*obs_keys, "action", *extra]
     keys += [("next", k) for k in (*obs_keys, "reward", "done", "terminated", "truncated")]
-    return batch.reshape(-1).select(*keys)
+    return batch.select(*keys)
+
+
+def to_transitions(batch: TensorDictBase, obs_keys) -> TensorDictBase:
+    """Flatten a collected (N, T) batch to (N * T,) transitions holding only what TD3 reads."""
+    return to_rollout(batch.reshape(-1), obs_keys)
+
+
+def minibatches(data: TensorDictBase, size: int):
+    """``data`` (flat) in a fresh random order, as consecutive minibatches of ``size``."""
+    order = torch.randperm(data.shape[0], device=data.device)
+    for idx in order.split(size):
+        yield data[idx]
 
 
 def td3_update(loss, target_updater, optim_actor, optim_critic, sample, update_actor: bool) -> dict:
@@ -472,7 +643,6 @@ def td3_update(loss, target_updater, optim_actor, optim_critic, sample, update_a
     return out
 
 
-# ------------------------------------------------------------------------------- evaluation
 def sac_update(loss, target_updater, optim_actor, optim_critic, sample) -> dict:
     """One SAC step: actor, twin critics and temperature from one sample, then the targets.
 
@@ -496,6 +666,29 @@ def sac_update(loss, target_updater, optim_actor, optim_critic, sample) -> dict:
     }
 
 
+def ppo_update(loss, optim_actor, optim_critic, minibatch, max_grad_norm=None) -> dict:
+    """One PPO step on a minibatch: clipped objective + entropy bonus (actor) and value loss.
+
+    The actor and the value net share no parameter, so one backward serves both; with
+    ``max_grad_norm`` each network's gradient is clipped on its own (the value loss, on returns
+    of tens, would otherwise dominate a joint norm and shrink the actor's step).
+    """
+    out = loss(minibatch)
+    total = out["loss_objective"] + out["loss_critic"]
+    if "loss_entropy" in out.keys():
+        total = total + out["loss_entropy"]
+    optim_actor.zero_grad(set_to_none=True)
+    optim_critic.zero_grad(set_to_none=True)
+    total.backward()
+    for optim in (optim_actor, optim_critic):
+        if max_grad_norm is not None:
+            params = [p for group in optim.param_groups for p in group["params"]]
+            torch.nn.utils.clip_grad_norm_(params, max_grad_norm)
+        optim.step()
+    return {f"train/{name}": out[key].detach() for name, key in PPO_METRICS if key in out.keys()}
+
+
+# ------------------------------------------------------------------------------- evaluation
 def _eval_config(cfg: DictConfig, episodes: int, seed: int, device, policy="td3", checkpoint=None):
     from activeloc.evaluate import EvalConfig
 
@@ -626,7 +819,7 @@ def plot_history(history: dict, path: Path) -> None:
     panels = [
         ("episode reward", ["train/episode_reward"]),
         ("eval final error", ["eval/final_error_mean", "eval/random_final_error_mean"]),
-        ("losses", ["train/q_loss", "train/actor_loss"]),
+        ("losses", ["train/q_loss", "train/actor_loss", "train/value_loss"]),
         ("frames / s", ["train/fps"]),
     ]
     fig = Figure(figsize=(12, 3.2))

@@ -119,7 +119,7 @@ def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
 @pytest.mark.parametrize(
     "name, override, message",
     [
-        ("config_multimodal", "collector.kind=ray", "collector.kind must be one of"),
+        ("config_multimodal", "collector.kind=dask", "collector.kind must be one of"),
         (
             "config_multimodal",
             "collector.kind=multi_sync collector.num_workers=3",
