@@ -550,6 +550,10 @@ def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
         total_frames=kw["total_frames"],
         init_random_frames=kw["init_random_frames"],
     )
+    # TorchRL 0.14.1's RayCollector lacks the attribute BaseCollector.__len__ reads, so
+    # bool(collector) (the recipes' ``collector or ()``) would raise AttributeError.
+    if not hasattr(collector, "requested_frames_per_batch"):
+        collector.requested_frames_per_batch = kw["frames_per_batch"]
     collector.update_policy_weights_()  # the actors start from the driver's weights
     return collector
 
