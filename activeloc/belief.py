@@ -180,11 +180,14 @@ def measurement_step(
     area_size: float,
     estimator: str = "argmax",
     need_image_mean: bool = False,
+    out: torch.Tensor | None = None,
 ):
     """The env's hot path: update with ``z`` (*B, m) taken at ``robot`` (*B, 2), then estimate.
 
     Returns ``(log_belief (*B, m, G, G), estimate (*B, m, 2), image_mean (*B,) or None)``, the same
-    as :func:`filter_update`, :func:`estimate` and :func:`image_mean` in a row.
+    as :func:`filter_update`, :func:`estimate` and :func:`image_mean` in a row. ``out``, if given,
+    is a contiguous float32 tensor of the belief's shape that receives the new belief (and is
+    returned as it); it must not overlap ``log_belief``.
 
     What made it faster on the CPU (``benchmarks/env_throughput.py --quick --threads 1`` on the
     shared 2-core machine, B = 256, m = 4, bearing, belief reward, ratios to one NumPy env: the
@@ -200,12 +203,13 @@ def measurement_step(
       argmax is an unvectorized pass).
 
     The bearing residual is squared as ``min(|d|, 2 pi - |d|)^2`` (``squared_residual``) rather
-    than wrapped with a remainder and a select: 2.2x -> 3.7x eager, 2.6x -> 4.5x compiled in the
-    same benchmark (`--quick --threads 1`, load ~6). Most of what is left is the atan2 / hypot
-    field, then the page faults of the fresh output. ``compile=True`` in the env runs
-    :func:`_measure_chunk` through ``torch.compile`` on the whole batch at once: inductor fuses it
-    into a few passes, and one call per step has fewer thread barriers than a chunk loop, which
-    matters on a loaded machine.
+    than wrapped with a remainder and a select: 2.2x -> 3.7x eager in the same benchmark.
+
+    ``out`` lets the env hand in a recycled buffer (:class:`activeloc.buffers.BufferPool`): a
+    fresh 164 MB tensor per step costs ~50 ms of page faults (B = 256, m = 4, G = 200, 1 thread).
+    ``compile=True`` in the env replaces this function on the CPU by :func:`_run_fused`
+    (compiled kernels per chunk of a few envs, the bearing field from a polynomial atan2); see
+    ``benchmarks/README.md`` for what each step bought.
     """
     return _run_chunks(
         _measure_chunk,
@@ -220,6 +224,7 @@ def measurement_step(
         area_size,
         estimator,
         need_image_mean,
+        out,
     )
 
 
@@ -307,6 +312,7 @@ def _run_chunks(
     area_size,
     estimator,
     need_image_mean,
+    out=None,
 ):
     """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
     applied to chunks of at most ``chunk_cells`` cells (None: the device's default)."""
@@ -318,16 +324,110 @@ def _run_chunks(
     zs = z.expand(*batch, m).reshape(n, m)
     args = (xs, ys, sensor, noise_std, area_size, estimator, need_image_mean)
     chunks = _chunks(n, m * G * G, lb.device, chunk_cells)
-    if len(chunks) == 1:
+    if len(chunks) == 1 and out is None:
         new, est, img = chunk_fn(lb, robots, zs, *args)
     else:  # each chunk's result is copied out at once, so its blocks are reused by the next
-        new = torch.empty(lb.shape, dtype=lb.dtype, device=lb.device)
+        new = _out_for(out, lb)
         est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
         img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
         for s in chunks:
             new[s], est[s], img_s = chunk_fn(lb[s], robots[s], zs[s], *args)
             if img is not None:
                 img[s] = img_s
+    return (
+        new.view(log_belief.shape),
+        est.view(*batch, m, 2),
+        img.view(batch) if img is not None else None,
+    )
+
+
+def _out_for(out: torch.Tensor | None, lb: torch.Tensor) -> torch.Tensor:
+    """``out`` as a flat (N, m, G, G) view after checking it can receive the belief (or new)."""
+    if out is None:
+        return torch.empty(lb.shape, dtype=lb.dtype, device=lb.device)
+    if out.numel() != lb.numel() or out.dtype != lb.dtype or out.device != lb.device:
+        raise ValueError(
+            f"out must be a {lb.dtype} tensor of {lb.numel()} elements on {lb.device}, got "
+            f"{out.dtype} {tuple(out.shape)} on {out.device}"
+        )
+    if not out.is_contiguous():
+        raise ValueError("out must be contiguous")
+    return out.view(lb.shape)
+
+
+def _even_chunks(n: int, cells_per_item: int, budget: int) -> list[slice]:
+    """Equal slices of ``n`` items, as many items each as fit in ``budget`` cells (at least 1).
+
+    Equal sizes (the largest divisor of ``n`` that fits): a static-shape compiled kernel is
+    compiled once per shape, and a ragged last chunk would be a second compile.
+    """
+    fit = max(1, min(n, budget // max(1, cells_per_item)))
+    step = next(d for d in range(fit, 0, -1) if n % d == 0)
+    return [slice(s, s + step) for s in range(0, n, step)]
+
+
+# Cells of one compiled CPU chunk: about four envs at m = 4, G = 200 (2.5 MiB per buffer, the
+# chunk's passes stay in the 8 MiB L3). On 2 cores, B = 256: 1, 2 and 4 envs per chunk were
+# within 10% of each other, the whole batch in one call 1.8x slower (every pass from DRAM).
+_FUSED_CHUNK_CELLS = 1 << 20
+
+
+def _measure_into(lb, field, z, out, sensor, noise_std, area_size, estimator, need_image_mean):
+    """:func:`_measure_chunk` from a precomputed ``field``, writing the belief into ``out``.
+
+    The compiled CPU kernel: with the copy into ``out`` inside the graph, inductor stores the
+    normalized belief straight into the caller's buffer instead of a temporary.
+    """
+    new, row, col = _update(lb, field, z, sensor, noise_std)
+    out.copy_(new)
+    if estimator == "argmax":
+        est = _cell_centres(row, col, area_size / lb.shape[-1], lb.dtype)
+    else:
+        est = estimate(new, area_size, estimator)
+    return est, (_image_mean(new) if need_image_mean else None)
+
+
+def _fused_field(sensor, robot, xs, ys):
+    return sensor.fused_field(robot, xs, ys)
+
+
+def _run_fused(
+    field_fn,
+    kernel,
+    log_belief,
+    robot,
+    z,
+    xs,
+    ys,
+    sensor,
+    noise_std,
+    area_size,
+    estimator,
+    need_image_mean,
+    out=None,
+):
+    """:func:`measurement_step` with two compiled kernels per chunk of a few envs (CPU).
+
+    ``field_fn`` (:func:`_fused_field`) writes the chunk's fields, ``kernel``
+    (:func:`_measure_into`) updates, normalizes and estimates the chunk into its slice of the
+    output. Two kernels rather than one: in one graph inductor inlines the field's long
+    polynomial into each target's pass instead of storing it once.
+    """
+    if estimator not in _ESTIMATORS:
+        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
+    lb, batch = _flat(log_belief, 3)
+    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
+    robots = robot.expand(*batch, 2).reshape(n, 2)
+    zs = z.expand(*batch, m).reshape(n, m)
+    new = _out_for(out, lb)
+    est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
+    img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
+    args = (sensor, noise_std, area_size, estimator, need_image_mean)
+    for s in _even_chunks(n, m * G * G, _FUSED_CHUNK_CELLS):
+        field = field_fn(sensor, robots[s], xs, ys)
+        est[s], img_s = kernel(lb[s], field, zs[s], new[s], *args)
+        if img is not None:
+            img[s] = img_s
     return (
         new.view(log_belief.shape),
         est.view(*batch, m, 2),

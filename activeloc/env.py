@@ -20,6 +20,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from activeloc import belief as B
+from activeloc.buffers import BufferPool
 from activeloc.dynamics import (
     START_INITS,
     TARGET_INITS,
@@ -202,6 +203,9 @@ class ActiveLocalizationEnv(EnvBase):
         self._xs = B.cell_centers(p.grid_size, p.area_size, device=self.device)
         self._ys = self._xs
         self._measure_fn = B.measurement_step
+        # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
+        # activeloc.buffers): a fresh 100 MB tensor per step costs its page faults every time.
+        self._belief_pool = BufferPool(size=3)
         if compile:  # direct __init__ calls only: TorchRL routes compile= to .compile()
             self.compile()
         self._make_specs()
@@ -213,13 +217,13 @@ class ActiveLocalizationEnv(EnvBase):
 
         TorchRL's env metaclass takes the constructor's ``compile=`` for itself and calls this
         method after ``__init__`` (TorchRL's own version would compile the whole
-        ``step_and_maybe_reset`` and leave ``step`` eager). Here the kernel
-        :func:`activeloc.belief._measure_chunk` is compiled and applied to the whole batch in
-        one call per step. Returns ``self``; :meth:`eager` undoes it.
+        ``step_and_maybe_reset`` and leave ``step`` eager). Here the belief kernels are
+        compiled (see ``_compile_or_eager``): on the CPU per chunk of a few envs, elsewhere on
+        the whole batch. Returns ``self``; :meth:`eager` undoes it.
         """
         if kwargs:
             raise TypeError(f"compile() takes no options in this env, got {sorted(kwargs)}")
-        self._measure_fn = _compile_or_eager(B._measure_chunk, B.measurement_step)
+        self._measure_fn = _compile_or_eager(self.device, B.measurement_step)
         return self
 
     def eager(self):
@@ -292,6 +296,8 @@ class ActiveLocalizationEnv(EnvBase):
             p.area_size,
             p.estimator,
             need_image_mean,
+            # The CUDA caching allocator recycles blocks already (and knows about streams).
+            self._belief_pool.get(log_belief.shape) if self.device.type == "cpu" else None,
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
@@ -385,15 +391,20 @@ def _own_code(fn):
     )
 
 
-def _compile_or_eager(kernel, eager):
-    """``measurement_step`` with ``torch.compile(kernel)`` on the whole batch, else ``eager``.
+def _compile_or_eager(device: torch.device, eager):
+    """``measurement_step`` through ``torch.compile``d kernels, else ``eager``.
+
+    On the CPU, :func:`activeloc.belief._run_fused`: per chunk of a few envs one kernel for the
+    field (the sensor's ``fused_field``) and one for update, normalize, estimate and image, so
+    every pass of a chunk stays in cache. Elsewhere :func:`activeloc.belief._measure_chunk` on
+    the whole batch in one call (one launch; GPU memory bandwidth is the bound).
 
     Falls back to ``eager`` (with a warning) if compiling is unavailable or fails at the first
-    call. ``dynamic=False``: each env calls the kernel with one shape, and a static kernel is the
+    call. ``dynamic=False``: each env calls its kernels with one shape, and a static kernel is the
     fastest. ``realize_opcount_threshold``: by default inductor inlines the long wrapped-residual
     expression into every pass that reads the updated belief (max, normalize, argmax, image), so
-    the fmod of the wrap runs once per pass; realizing it once made the compiled CPU step
-    1.3-1.5x faster (measured on 2 cores, B = 64-128, m = 4, bearing).
+    it runs once per pass; realizing it once made the compiled CPU step 1.3-1.5x faster
+    (measured on 2 cores, B = 64-128, m = 4, bearing).
     """
     try:
         import torch._inductor.config as inductor_config
@@ -401,11 +412,20 @@ def _compile_or_eager(kernel, eager):
         options = {}
         if hasattr(inductor_config, "realize_opcount_threshold"):
             options["realize_opcount_threshold"] = 4
-        compiled = torch.compile(_own_code(kernel), dynamic=False, options=options)
+
+        def comp(fn, **kw):
+            return torch.compile(_own_code(fn), dynamic=False, **kw)
+
+        if device.type == "cpu":
+            fn = functools.partial(
+                B._run_fused, comp(B._fused_field), comp(B._measure_into, options=options)
+            )
+        else:
+            fn = functools.partial(B._run_chunks, comp(B._measure_chunk, options=options), math.inf)
     except Exception as err:  # no compiler backend on this platform
         warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=3)
         return eager
-    state = {"fn": functools.partial(B._run_chunks, compiled, math.inf)}
+    state = {"fn": fn}
 
     def call(*args):
         try:

@@ -21,6 +21,7 @@ __all__ = [
     "SENSORS",
     "make_sensor",
     "wrap_angle",
+    "poly_atan2",
 ]
 
 
@@ -29,6 +30,44 @@ def wrap_angle(x: torch.Tensor) -> torch.Tensor:
     # remainder maps to [0, 2 pi); -pi itself folds to +pi so the interval is half-open on the left.
     y = torch.remainder(x + math.pi, 2 * math.pi) - math.pi
     return torch.where(y <= -math.pi, y + 2 * math.pi, y)
+
+
+# atan(t) ~ t * P(t^2) on [0, 1]: a degree-7 polynomial in t^2 fitted by least squares to the
+# float64 arctan on 20,001 points (max abs error 1.2e-7 there; 4.8e-7 rad, 2 float32 ulps of pi,
+# after float32 evaluation and the quadrant folds, measured against torch.atan2 on the 200 x 200
+# field of 256 robot positions).
+_ATAN_COEFFS = (
+    0.9999994160035325,
+    -0.3333022235532035,
+    0.19951110891900367,
+    -0.13933229393279406,
+    0.0970935073714705,
+    -0.05688089274197415,
+    0.02256682612662815,
+    -0.004257409078050146,
+)
+
+
+def poly_atan2(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``atan2(y, x)`` in [-pi, pi] from a polynomial, within 5e-7 rad of ``torch.atan2``.
+
+    Only elementwise arithmetic and selects, so ``torch.compile`` fuses it into one vectorized
+    loop: on the project's CPU it is twice as fast as the compiled ``torch.atan2`` (SLEEF's
+    1-ulp kernel), which is the largest single cost of a bearing update's field. In eager mode
+    it is a dozen passes and slower than ``torch.atan2``: only the compiled kernel uses it
+    (:meth:`SensorModel.fused_field`). ``atan2(0, 0) = 0`` like torch.
+    """
+    ax, ay = x.abs(), y.abs()
+    big = torch.maximum(ax, ay)
+    t = torch.minimum(ax, ay) / torch.where(big > 0, big, 1.0)
+    s = t * t
+    p = _ATAN_COEFFS[-1]
+    for c in reversed(_ATAN_COEFFS[:-1]):
+        p = p * s + c
+    p = p * t  # atan(min / max) in [0, pi / 4]
+    p = torch.where(ay > ax, 0.5 * math.pi - p, p)  # first octant -> first quadrant
+    p = torch.where(x < 0, math.pi - p, p)  # -> upper half plane
+    return torch.where(y < 0, -p, p)
 
 
 class SensorModel:
@@ -57,6 +96,14 @@ class SensorModel:
         not depend on the target, so one field serves all ``m`` targets' updates.
         """
         raise NotImplementedError
+
+    def fused_field(self, robot: torch.Tensor, xs: torch.Tensor, ys: torch.Tensor) -> torch.Tensor:
+        """:meth:`field` as the compiled belief kernel computes it (default: the same).
+
+        A sensor may override it with a form that compiles to faster code, equal to
+        :meth:`field` within a documented rounding tolerance.
+        """
+        return self.field(robot, xs, ys)
 
     def residual(self, field: torch.Tensor, z: torch.Tensor) -> torch.Tensor:
         """``z_v - z_hat`` on the grid: field (*B, 1, G, G), z (*B, m, 1, 1) -> (*B, m, G, G)."""
@@ -136,6 +183,12 @@ class BearingSensor(SensorModel):
         dx = xs - robot[..., 0:1]  # (*B, G): column offsets
         dy = ys - robot[..., 1:2]  # (*B, G): row offsets
         return torch.atan2(dy.unsqueeze(-1), dx.unsqueeze(-2))
+
+    def fused_field(self, robot, xs, ys):
+        # Within 5e-7 rad of field(): 1/400,000 of the default noise (0.2 rad).
+        dx = xs - robot[..., 0:1]
+        dy = ys - robot[..., 1:2]
+        return poly_atan2(dy.unsqueeze(-1), dx.unsqueeze(-2))
 
     def residual(self, field, z):
         # The residual of a bearing is an angle: without the wrap, a target due west of the robot

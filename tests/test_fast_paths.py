@@ -1,0 +1,153 @@
+"""The CPU fast paths: the polynomial atan2, the output-buffer pool and the compiled step.
+
+Each is checked against the plain path it replaces: ``torch.atan2``, fresh tensors, the eager
+env. Speed is measured in ``benchmarks/env_throughput.py``, not here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from torchrl.collectors import Collector
+
+from activeloc import ActiveLocalizationEnv
+from activeloc.buffers import BufferPool
+from activeloc.sensors import BearingSensor, poly_atan2
+
+
+def test_poly_atan2_matches_torch_on_every_quadrant_axis_and_origin():
+    g = torch.Generator().manual_seed(0)
+    y = torch.randn(200_000, generator=g) * torch.logspace(-4, 3, 200_000)
+    x = torch.randn(200_000, generator=g) * torch.logspace(3, -4, 200_000)
+    special = torch.tensor([0.0, 1.0, -1.0, 0.0, 0.0, 1.0, -1.0, 1.0, -1.0, 1e-30])
+    ys = torch.cat([y, special, torch.tensor([1.0, 1.0, -1.0, -1.0])])
+    xs = torch.cat([x, special.flip(0), torch.tensor([1.0, -1.0, 1.0, -1.0])])
+    got, want = poly_atan2(ys, xs), torch.atan2(ys, xs)
+    diff = (got - want).abs()
+    diff = torch.minimum(diff, 2 * math.pi - diff)  # +pi and -pi are the same bearing
+    assert diff.max() < 6e-7
+    assert got.abs().max() <= math.pi
+    assert poly_atan2(torch.zeros(1), torch.zeros(1)).item() == 0.0  # like torch.atan2(0, 0)
+    # Exact diagonals and axes.
+    for yy, xx, want_angle in [(1, 1, math.pi / 4), (1, 0, math.pi / 2), (0, -1, math.pi)]:
+        got_angle = poly_atan2(torch.tensor([float(yy)]), torch.tensor([float(xx)])).item()
+        assert got_angle == pytest.approx(want_angle, abs=3e-7)
+
+
+def test_bearing_fused_field_is_the_field_within_rounding():
+    s = BearingSensor()
+    xs = (torch.arange(64) + 0.5) * (20.0 / 64)
+    robot = torch.tensor([[0.0, 0.0], [10.0, 10.0], [xs[3].item(), xs[5].item()], [20.0, 3.3]])
+    diff = (s.fused_field(robot, xs, xs) - s.field(robot, xs, xs)).abs()
+    assert torch.minimum(diff, 2 * math.pi - diff).max() < 6e-7
+
+
+def test_pool_reuses_a_buffer_only_once_nothing_else_holds_it():
+    pool = BufferPool(size=2)
+    a = pool.get((3, 4))
+    b = pool.get((3, 4))
+    assert a.data_ptr() != b.data_ptr() and pool.reused == 0
+    a_ptr = a.data_ptr()
+    del a
+    c = pool.get((3, 4))
+    assert c.data_ptr() == a_ptr and pool.reused == 1
+    # Any other holder of the memory blocks reuse: a view, a NumPy array, a clone's source is not.
+    view = c[1:]
+    del c
+    d = pool.get((3, 4))
+    assert d.data_ptr() not in (a_ptr, b.data_ptr())
+    del view, d
+    arr = pool.get((3, 4)).numpy()
+    e = pool.get((3, 4))
+    assert e.data_ptr() != arr.__array_interface__["data"][0]
+    assert isinstance(arr, np.ndarray)
+    # Another shape or dtype never gets an old buffer.
+    del e, arr, b
+    assert pool.get((4, 3)).shape == (4, 3)
+    assert pool.get((4, 3), torch.float64).dtype == torch.float64
+    with pytest.raises(ValueError, match="size"):
+        BufferPool(size=0)
+
+
+def _no_pool(env):
+    env._belief_pool.get = lambda shape, dtype=torch.float32: torch.empty(shape, dtype=dtype)
+    return env
+
+
+def test_rollouts_and_kept_steps_are_the_same_with_and_without_the_pool():
+    def make(pool):
+        env = ActiveLocalizationEnv(
+            num_targets=2, grid_size=16, batch_size=(3,), max_steps=8, seed=0
+        )
+        return env if pool else _no_pool(env)
+
+    torch.manual_seed(0)
+    pooled = make(True).rollout(8, break_when_any_done=False)
+    torch.manual_seed(0)
+    fresh = make(False).rollout(8, break_when_any_done=False)
+    assert torch.equal(pooled["next", "log_belief"], fresh["next", "log_belief"])
+    assert torch.equal(pooled["log_belief"], fresh["log_belief"])
+
+    def hand_loop(env):  # keeps every step's tensordict, sharing (not copying) its tensors
+        torch.manual_seed(1)
+        td = env.reset()
+        kept = [td]
+        for _ in range(6):
+            td = env.step(td.set("action", env.action_spec.rand()))["next"].clone(False)
+            kept.append(td)
+        return kept
+
+    env = make(True)
+    kept, ref = hand_loop(env), hand_loop(make(False))
+    assert env._belief_pool.reused == 0  # every old belief is still held
+    assert len({k["log_belief"].data_ptr() for k in kept}) == 7
+    for k, r in zip(kept, ref, strict=True):
+        assert torch.equal(k["log_belief"], r["log_belief"])
+
+
+def test_collector_reuses_buffers_and_matches_a_pool_free_run():
+    def run(pool_size):
+        env = ActiveLocalizationEnv(num_targets=2, grid_size=16, batch_size=(4,), seed=3)
+        if pool_size is None:
+            env._belief_pool.get = lambda shape, dtype=torch.float32: torch.empty(
+                shape, dtype=dtype
+            )
+        torch.manual_seed(0)
+        collector = Collector(env, None, frames_per_batch=40, total_frames=120)
+        batches = [b["next", "log_belief"].clone() for b in collector]
+        collector.shutdown()
+        return torch.cat(batches), env._belief_pool.reused
+
+    pooled, reused = run(3)
+    fresh, _ = run(None)
+    assert reused > 0  # the collector drops old beliefs, so they were recycled
+    assert torch.equal(pooled, fresh)
+
+
+@pytest.mark.parametrize("sensor", ["bearing", "range"])
+def test_compiled_env_matches_eager(sensor):
+    def roll(compiled):
+        env = ActiveLocalizationEnv(
+            num_targets=2, sensor=sensor, grid_size=16, batch_size=(6,), reward="belief", seed=1
+        )
+        if compiled:
+            env.compile()
+        torch.manual_seed(0)
+        return env.rollout(6, break_when_any_done=False)
+
+    with torch.no_grad():
+        eager, comp = roll(False), roll(True)
+    for key in ["robot_position", "target_position", "measurement"]:
+        assert torch.equal(eager["next", key], comp["next", key])
+    torch.testing.assert_close(
+        comp["next", "log_belief"], eager["next", "log_belief"], rtol=1e-4, atol=1e-3
+    )
+    torch.testing.assert_close(
+        comp["next", "reward"], eager["next", "reward"], rtol=1e-4, atol=1e-6
+    )
+    # Estimates are argmax cells: a near tie may flip, never by more than a cell or two.
+    gap = (comp["next", "target_estimate"] - eager["next", "target_estimate"]).abs()
+    assert (gap > 1e-5).float().mean() < 0.05
