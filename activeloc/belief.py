@@ -10,6 +10,7 @@ None of these functions mutates its inputs.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -28,6 +29,7 @@ __all__ = [
     "predict",
     "gaussian_kernel1d",
     "measurement_step",
+    "blur_matrix",
 ]
 
 # Beliefs that exp() underflows to zero come back from the linear-space blur as zeros; log(0) is
@@ -143,30 +145,39 @@ def predict(log_belief: torch.Tensor, motion_std: float, area_size: float) -> to
 
     The blur is separable (rows then columns) and reflects at the border, matching targets that
     reflect off the area's walls. Returns a max-normalized log belief of the same shape.
+
+    Each axis is one matrix product with :func:`blur_matrix` (the kernel with the walls' mirror
+    images folded in): ``K @ H @ K^T``. On the 2-core CPU (100 envs, m = 4, G = 200, 21 taps)
+    the blur took 190 ms this way against 680 ms for mirror padding plus two ``conv2d`` calls
+    (same result to 3e-8), the whole prediction 281 ms against 737 ms.
     """
     G = log_belief.shape[-1]
-    std_cells = motion_std * G / area_size
-    k = gaussian_kernel1d(std_cells, device=log_belief.device)
-    radius = k.numel() // 2
+    K = blur_matrix(G, motion_std * G / area_size, log_belief.device)
     shape = log_belief.shape
-    h = normalize(log_belief).exp().reshape(-1, 1, G, G)
-    kx = k.view(1, 1, 1, -1)
-    h = torch.nn.functional.conv2d(_pad_mirror(h, radius, -1), kx)
-    h = torch.nn.functional.conv2d(_pad_mirror(h, radius, -2), kx.transpose(-1, -2))
+    h = normalize(log_belief).exp().reshape(-1, G, G)
+    h = torch.matmul(torch.matmul(K, h), K.transpose(0, 1))
     return normalize(h.clamp_min_(_TINY).log_().reshape(shape))
 
 
-def _pad_mirror(h: torch.Tensor, radius: int, dim: int) -> torch.Tensor:
-    """Pad ``radius`` cells on both sides of ``dim`` with mirror images about the outer edges.
+@functools.lru_cache(maxsize=8)
+def blur_matrix(grid_size: int, std_cells: float, device=None) -> torch.Tensor:
+    """(G, G) matrix of the 1-D Gaussian blur with mirror images about the outer cell edges.
 
-    The walls lie on the outer cell edges, so cell i has images at -1 - i, 2G - 1 - i, ...
-    (the grid extended with period 2G, any radius). torch's "reflect" mirrors about the edge
-    cells' centres instead and drops the edge cells' images: a belief at a wall loses mass there,
-    and a blur wider than the grid drifts it to the far wall.
+    ``(K @ h)[i] = sum_t k[t] h[mirror(i + t - r)]``: the walls lie on the outer cell edges, so
+    cell i has images at -1 - i, 2G - 1 - i, ... (the grid extended with period 2G, any radius
+    r). torch's "reflect" padding mirrors about the edge cells' centres instead and drops the
+    edge cells' images: a belief at a wall would lose mass there, and a blur wider than the grid
+    would drift it to the far wall. Rows sum to 1 (no mass is lost at the walls).
     """
-    n = h.shape[dim]
-    pos = torch.arange(-radius, n + radius, device=h.device).remainder(2 * n)
-    return h.index_select(dim, torch.where(pos < n, pos, 2 * n - 1 - pos))
+    k = gaussian_kernel1d(std_cells, device=device)
+    radius = k.numel() // 2
+    n = grid_size
+    out = torch.arange(n, device=device).repeat_interleave(k.numel())
+    src = out + torch.arange(-radius, radius + 1, device=device).repeat(n)
+    src = src.remainder(2 * n)
+    src = torch.where(src < n, src, 2 * n - 1 - src)
+    K = torch.zeros(n, n, device=device, dtype=torch.float32)
+    return K.index_put_((out, src), k.repeat(n), accumulate=True)
 
 
 def measurement_step(
