@@ -175,6 +175,7 @@ class EvalConfig:
     conventions: str = "ours"
     predict: bool = False
     device: str = "cpu"
+    compile: bool = False
     env_kwargs: dict = field(default_factory=dict)
 
 
@@ -196,6 +197,7 @@ def make_eval_env(cfg: EvalConfig) -> ActiveLocalizationEnv:
         batch_size=(cfg.episodes,),
         device=cfg.device,
         seed=cfg.seed,
+        compile=cfg.compile,
         **kwargs,
     )
 
@@ -318,6 +320,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the env's belief kernels: faster steps at G = 200 after a compile of"
+        " 10-60 s; same results within float rounding",
+    )
+    ap.add_argument(
         "--threads",
         type=int,
         default=None,
@@ -344,6 +352,7 @@ def main(argv=None) -> int:
         conventions=args.conventions,
         predict=args.predict,
         device=args.device,
+        compile=args.compile,
     )
     try:
         sensors = _csv(args.sensor, str)

@@ -126,8 +126,11 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     _check(cfg, "seed", int, 0)
     if cfg.num_threads is not None:
         _check(cfg, "num_threads", int, 1)
+    compile_ = OmegaConf.select(cfg, "env.compile", default=False)
+    if not isinstance(compile_, bool):
+        raise ConfigError(f"env.compile must be true or false, got {compile_!r}")
     try:
-        EnvParams(**env_kwargs(cfg))
+        EnvParams(**_problem_kwargs(cfg))
     except (TypeError, ValueError) as err:
         raise ConfigError(f"env: {err}") from err
     try:
@@ -279,6 +282,13 @@ def env_kwargs(cfg: DictConfig) -> dict:
     return {**env, **extra}
 
 
+def _problem_kwargs(cfg: DictConfig) -> dict:
+    """:func:`env_kwargs` without the env's ``compile`` switch: the EnvParams fields only."""
+    kw = env_kwargs(cfg)
+    kw.pop("compile", None)
+    return kw
+
+
 def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
     """``cfg.run_dir`` or ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, created with its sub-folders."""
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -371,7 +381,7 @@ def make_train_env(cfg: DictConfig, spec: ModelSpec, device) -> TransformedEnv:
 def make_model_spec(cfg: DictConfig) -> ModelSpec:
     """The networks' spec: ``cfg.model`` (unset fields: ModelSpec defaults) plus env facts."""
     m = OmegaConf.to_container(cfg.model, resolve=True)
-    p = EnvParams(**env_kwargs(cfg))
+    p = EnvParams(**_problem_kwargs(cfg))
     return ModelSpec(**m, area_size=float(p.area_size), sensor=p.sensor, num_targets=p.num_targets)
 
 
@@ -700,7 +710,15 @@ def _eval_config(cfg: DictConfig, episodes: int, seed: int, device, policy="td3"
     kw.pop("reward", None)  # the harness scores final errors, whatever the training reward
     named = {
         k: kw.pop(k)
-        for k in ("sensor", "num_targets", "target_motion", "grid_size", "max_steps", "predict")
+        for k in (
+            "sensor",
+            "num_targets",
+            "target_motion",
+            "grid_size",
+            "max_steps",
+            "predict",
+            "compile",
+        )
         if k in kw
     }
     return EvalConfig(

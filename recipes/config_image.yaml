@@ -24,6 +24,7 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
   reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
   num_envs: 16  # envs stepped as one batch by the collector
+  compile: false  # true: torch.compile the belief kernels (CPU steps 2-3x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
 model:  # networks (activeloc.models.ModelSpec)
@@ -42,8 +43,11 @@ collector:
   total_frames: 24_000  # env steps over all envs (a frame = one env step)
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
-  kind: single  # single: one process steps the batched env; multi_sync: MultiSyncCollector
-  num_workers: 2  # multi_sync only: processes, each with its own env.num_envs envs
+  kind: single  # single: one process; multi_sync: MultiSyncCollector; ray: RayCollector
+  num_workers: 2  # multi_sync / ray: workers, each with its own env.num_envs envs
+  ray_address: null  # ray: null starts a local cluster; auto or ray://head:10001 joins one
+  cpus_per_worker: 1  # ray: CPUs each collector actor reserves
+  gpus_per_worker: 0  # ray: GPUs (fractions allowed) each actor reserves
 
 replay_buffer:
   size: 200_000  # transitions (2 KiB each with 32 px uint8 images: 0.4 GiB)

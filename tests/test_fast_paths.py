@@ -151,3 +151,41 @@ def test_compiled_env_matches_eager(sensor):
     # Estimates are argmax cells: a near tie may flip, never by more than a cell or two.
     gap = (comp["next", "target_estimate"] - eager["next", "target_estimate"]).abs()
     assert (gap > 1e-5).float().mean() < 0.05
+
+
+def test_evaluate_compile_flag_gives_the_eager_numbers():
+    import json
+    import subprocess
+    import sys
+
+    args = [sys.executable, "-m", "activeloc.evaluate", "--policy", "random", "--grid-size", "16"]
+    args += [
+        "--max-steps",
+        "5",
+        "--num-targets",
+        "2",
+        "--episodes",
+        "4",
+        "--json",
+        "--threads",
+        "1",
+    ]
+    eager = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    comp = subprocess.run([*args, "--compile"], capture_output=True, text=True, timeout=600)
+    assert eager.returncode == 0 and comp.returncode == 0, comp.stderr[-2000:]
+    e, c = json.loads(eager.stdout), json.loads(comp.stdout)
+    assert c["config"]["compile"] is True and e["config"]["compile"] is False
+    assert c["error_curve"] == pytest.approx(e["error_curve"], abs=1e-4)
+
+
+def test_recipe_env_compile_reaches_the_train_and_eval_envs():
+    from omegaconf import OmegaConf
+
+    from activeloc import training as T
+
+    cfg = OmegaConf.create(
+        {"env": {"num_targets": 2, "grid_size": 16, "num_envs": 2, "compile": True, "extra": {}}}
+    )
+    assert T.env_kwargs(cfg)["compile"] is True
+    ev = T._eval_config(cfg, episodes=2, seed=0, device="cpu")
+    assert ev.compile is True and "compile" not in ev.env_kwargs
