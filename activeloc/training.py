@@ -564,7 +564,18 @@ def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
     # bool(collector) (the recipes' ``collector or ()``) would raise AttributeError.
     if not hasattr(collector, "requested_frames_per_batch"):
         collector.requested_frames_per_batch = kw["frames_per_batch"]
-    collector.update_policy_weights_()  # the actors start from the driver's weights
+    try:
+        collector.update_policy_weights_()  # the actors start from the driver's weights
+    except Exception as err:
+        # Release the actors, the weight-sync actor and a cluster started here *now*: left to the
+        # garbage collector, TorchRL's weight-sync scheme calls Ray after Ray is shut down, which
+        # starts a new Ray instance and can block the process.
+        collector.shutdown()
+        raise RuntimeError(
+            "collector.kind=ray: the Ray workers did not join the weight synchronization "
+            f"({type(err).__name__}: {err}). TorchRL waits 60 s for them; on an overloaded "
+            "machine start fewer workers (collector.num_workers) or leave free CPUs"
+        ) from err
     return collector
 
 
