@@ -302,12 +302,44 @@ def _image_mean(lb: torch.Tensor) -> torch.Tensor:
 
 def _measure_chunk(lb, robot, z, xs, ys, sensor, noise_std, area_size, estimator, need_image_mean):
     """:func:`measurement_step` on a flat batch (n, m, G, G): pure, so it can be compiled."""
-    new, row, col = _update(lb, sensor.field(robot, xs, ys), z, sensor, noise_std)
+    field = sensor.field(robot, xs, ys)
+    return _measure_field(lb, field, z, sensor, noise_std, area_size, estimator, need_image_mean)
+
+
+def _measure_field(lb, field, z, sensor, noise_std, area_size, estimator, need_image_mean):
+    """Update, estimate and image mean of a flat batch from its precomputed ``field``."""
+    new, row, col = _update(lb, field, z, sensor, noise_std)
     if estimator == "argmax":
         est = _cell_centres(row, col, area_size / lb.shape[-1], lb.dtype)
     else:
         est = estimate(new, area_size, estimator)
     return new, est, (_image_mean(new) if need_image_mean else None)
+
+
+def _flat_inputs(log_belief, robot, z, estimator):
+    """The hot path's inputs as flat batches: (N, m, G, G), (N, 2), (N, m), and ``*B``."""
+    if estimator not in _ESTIMATORS:
+        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
+    lb, batch = _flat(log_belief, 3)
+    n, m = lb.shape[0], lb.shape[1]
+    return lb, robot.expand(*batch, 2).reshape(n, 2), z.expand(*batch, m).reshape(n, m), batch
+
+
+def _chunk_outputs(lb, need_image_mean, out):
+    """The belief (``out`` or new), estimate and image-mean buffers a chunk loop fills."""
+    n, m = lb.shape[0], lb.shape[1]
+    est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
+    img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
+    return _out_for(out, lb), est, img
+
+
+def _batch_shaped(new, est, img, shape, batch):
+    """Flat results back to the caller's batch shape ``*B``."""
+    return (
+        new.view(shape),
+        est.view(*batch, est.shape[-2], 2),
+        img.view(batch) if img is not None else None,
+    )
 
 
 def _run_chunks(
@@ -327,29 +359,18 @@ def _run_chunks(
 ):
     """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
     applied to chunks of at most ``chunk_cells`` cells (None: the device's default)."""
-    if estimator not in _ESTIMATORS:
-        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
-    lb, batch = _flat(log_belief, 3)
-    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
-    robots = robot.expand(*batch, 2).reshape(n, 2)
-    zs = z.expand(*batch, m).reshape(n, m)
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z, estimator)
     args = (xs, ys, sensor, noise_std, area_size, estimator, need_image_mean)
-    chunks = _chunks(n, m * G * G, lb.device, chunk_cells)
+    chunks = _chunks(lb.shape[0], math.prod(lb.shape[1:]), lb.device, chunk_cells)
     if len(chunks) == 1 and out is None:
         new, est, img = chunk_fn(lb, robots, zs, *args)
     else:  # each chunk's result is copied out at once, so its blocks are reused by the next
-        new = _out_for(out, lb)
-        est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
-        img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
+        new, est, img = _chunk_outputs(lb, need_image_mean, out)
         for s in chunks:
             new[s], est[s], img_s = chunk_fn(lb[s], robots[s], zs[s], *args)
             if img is not None:
                 img[s] = img_s
-    return (
-        new.view(log_belief.shape),
-        est.view(*batch, m, 2),
-        img.view(batch) if img is not None else None,
-    )
+    return _batch_shaped(new, est, img, log_belief.shape, batch)
 
 
 def _out_for(out: torch.Tensor | None, lb: torch.Tensor) -> torch.Tensor:
@@ -384,18 +405,15 @@ _FUSED_CHUNK_CELLS = 1 << 20
 
 
 def _measure_into(lb, field, z, out, sensor, noise_std, area_size, estimator, need_image_mean):
-    """:func:`_measure_chunk` from a precomputed ``field``, writing the belief into ``out``.
+    """:func:`_measure_field`, writing the belief into ``out``: the compiled CPU kernel.
 
-    The compiled CPU kernel: with the copy into ``out`` inside the graph, inductor stores the
-    normalized belief straight into the caller's buffer instead of a temporary.
+    With the copy into ``out`` inside the graph, inductor stores the normalized belief straight
+    into the caller's buffer instead of a temporary.
     """
-    new, row, col = _update(lb, field, z, sensor, noise_std)
+    args = (sensor, noise_std, area_size, estimator, need_image_mean)
+    new, est, img = _measure_field(lb, field, z, *args)
     out.copy_(new)
-    if estimator == "argmax":
-        est = _cell_centres(row, col, area_size / lb.shape[-1], lb.dtype)
-    else:
-        est = estimate(new, area_size, estimator)
-    return est, (_image_mean(new) if need_image_mean else None)
+    return est, img
 
 
 def _fused_field(sensor, robot, xs, ys):
@@ -424,23 +442,12 @@ def _run_fused(
     output. Two kernels rather than one: in one graph inductor inlines the field's long
     polynomial into each target's pass instead of storing it once.
     """
-    if estimator not in _ESTIMATORS:
-        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
-    lb, batch = _flat(log_belief, 3)
-    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
-    robots = robot.expand(*batch, 2).reshape(n, 2)
-    zs = z.expand(*batch, m).reshape(n, m)
-    new = _out_for(out, lb)
-    est = torch.empty((n, m, 2), dtype=lb.dtype, device=lb.device)
-    img = torch.empty(n, dtype=lb.dtype, device=lb.device) if need_image_mean else None
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z, estimator)
+    new, est, img = _chunk_outputs(lb, need_image_mean, out)
     args = (sensor, noise_std, area_size, estimator, need_image_mean)
-    for s in _even_chunks(n, m * G * G, _FUSED_CHUNK_CELLS):
+    for s in _even_chunks(lb.shape[0], math.prod(lb.shape[1:]), _FUSED_CHUNK_CELLS):
         field = field_fn(sensor, robots[s], xs, ys)
         est[s], img_s = kernel(lb[s], field, zs[s], new[s], *args)
         if img is not None:
             img[s] = img_s
-    return (
-        new.view(log_belief.shape),
-        est.view(*batch, m, 2),
-        img.view(batch) if img is not None else None,
-    )
+    return _batch_shaped(new, est, img, log_belief.shape, batch)
