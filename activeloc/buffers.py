@@ -2,9 +2,9 @@
 
 Every env step returns a new belief tensor (rollouts keep each step's belief, so the update is
 never in place). On the CPU a fresh tensor of that size (164 MB at B = 256, m = 4, G = 200) is a
-fresh ``mmap``: the kernel zero-fills and faults in every page on first write, which cost as much
-as the whole filter update on the project's 2-core machine. A collector drops the belief of two
-steps back, so the same few buffers could serve every step.
+fresh ``mmap``: the kernel zero-fills and faults in every page on first write, ~50 ms a step on
+one core of the project's 2-core machine, half as much as the eager filter update itself. A
+collector drops the belief of two steps back, so the same few buffers could serve every step.
 
 :class:`BufferPool` keeps the buffers it handed out and gives one back only when nothing else
 holds its memory: the storage's reference count (every tensor and view sharing it counts once,

@@ -204,7 +204,8 @@ class ActiveLocalizationEnv(EnvBase):
         self._ys = self._xs
         self._measure_fn = B.measurement_step
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
-        # activeloc.buffers): a fresh 100 MB tensor per step costs its page faults every time.
+        # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
+        # costs its page faults at every step.
         self._belief_pool = BufferPool(size=3)
         if compile:  # direct __init__ calls only: TorchRL routes compile= to .compile()
             self.compile()
