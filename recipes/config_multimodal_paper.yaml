@@ -12,7 +12,7 @@ num_threads: null  # torch's default thread count
 env:
   grid_size: 200  # paper
   num_envs: 32  # batched on the GPU
-  compile: false  # true: torch.compile the belief kernels (CPU steps 2-3x faster at G = 200; compiling takes 10-60 s at start)
+  compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
 
 collector:
   total_frames: 250_000  # ~5000 episodes of 50 steps (the authors trained 4000 x 60)

@@ -20,7 +20,7 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
   reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
   num_envs: 16  # envs stepped as one batch by the collector
-  compile: false  # true: torch.compile the belief kernels (CPU steps 2-3x faster at G = 200; compiling takes 10-60 s at start)
+  compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
 model:  # networks (activeloc.models.ModelSpec)
