@@ -27,6 +27,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import ClipPPOLoss, SACLoss, SoftUpdate, TD3Loss
 from torchrl.objectives.value import GAE
 
+from activeloc.checkpoint import resume_config
 from activeloc.env import EnvParams
 from activeloc.models import ModelSpec, WrapHeading, tanh_spec
 from activeloc.transforms import make_env
@@ -34,6 +35,8 @@ from activeloc.transforms import make_env
 __all__ = [
     "ConfigError",
     "validate_config",
+    "start_run",
+    "crossed",
     "resolve_device",
     "make_run_dir",
     "RunLogger",
@@ -256,6 +259,27 @@ def _validate_ppo(cfg, fpb: int) -> None:
 def _ray_settings(cfg) -> dict:
     """``collector.ray_address`` / ``cpus_per_worker`` / ``gpus_per_worker``, defaults filled."""
     return {k: OmegaConf.select(cfg, f"collector.{k}", default=v) for k, v in RAY_DEFAULTS.items()}
+
+
+def start_run(cfg: DictConfig, recipe: str, obs: str, algorithm: str = "td3"):
+    """A recipe's first steps: resume, validate, device, threads, seed, run folder and logger.
+
+    Returns ``(cfg, resumed, device, run_dir, logger)``; ``cfg`` is the resumed run's config
+    when ``cfg.resume`` names a checkpoint (``resumed`` its state, else None).
+    """
+    cfg, resumed = resume_config(cfg)
+    validate_config(cfg, obs=obs, algorithm=algorithm)
+    device = resolve_device(cfg.device)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    torch.manual_seed(cfg.seed)
+    run_dir = make_run_dir(cfg, recipe)
+    return cfg, resumed, device, run_dir, make_logger(cfg, run_dir, resumed)
+
+
+def crossed(every: int, before: int, now: int) -> bool:
+    """Whether a multiple of ``every`` frames lies in (before, now]: time to evaluate / save."""
+    return now // every > before // every
 
 
 def resolve_device(name) -> torch.device:

@@ -34,14 +34,7 @@ RECIPE, OBS, ALGO = "sac_multimodal", "multimodal", "sac"
 
 def train(cfg) -> dict:
     # ---- config, run folder, logger
-    cfg, resumed = C.resume_config(cfg)
-    T.validate_config(cfg, obs=OBS, algorithm=ALGO)
-    device = T.resolve_device(cfg.device)
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    run_dir = T.make_run_dir(cfg, RECIPE)
-    logger = T.make_logger(cfg, run_dir, resumed)
+    cfg, resumed, device, run_dir, logger = T.start_run(cfg, RECIPE, OBS, ALGO)
 
     # ---- env, networks, SAC loss, optimizers
     spec = T.make_model_spec(cfg)
@@ -72,9 +65,6 @@ def train(cfg) -> dict:
         state["algorithm"] = ALGO
         C.save_checkpoint(state, ckpt_path)
 
-    def crossed(every, before, now):
-        return now // every > before // every
-
     # ---- the SAC loop
     bar = tqdm.tqdm(total=total, initial=progress["frames"], disable=not cfg.logger.progress_bar)
     shown = {}
@@ -104,11 +94,11 @@ def train(cfg) -> dict:
         metrics["train/fps"] = frames / (now - tic)
         tic = now
         last = progress["frames"] >= total
-        if crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
+        if T.crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
             metrics.update(evaluator(progress["frames"], logger))
             tic = time.perf_counter()  # frames/s measures training, not evaluation
         logger.log(metrics, progress["frames"])
-        if crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
+        if T.crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
             checkpoint()
 
         for key, short in (

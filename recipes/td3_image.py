@@ -30,14 +30,7 @@ RECIPE, OBS = "td3_image", "image"
 def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     """The TD3 loop; ``td3_multimodal.py`` runs it with ``obs="multimodal"``."""
     # ---- config, run folder, logger
-    cfg, resumed = C.resume_config(cfg)
-    T.validate_config(cfg, obs=obs)
-    device = T.resolve_device(cfg.device)
-    if cfg.num_threads:
-        torch.set_num_threads(cfg.num_threads)
-    torch.manual_seed(cfg.seed)
-    run_dir = T.make_run_dir(cfg, recipe)
-    logger = T.make_logger(cfg, run_dir, resumed)
+    cfg, resumed, device, run_dir, logger = T.start_run(cfg, recipe, obs)
 
     # ---- env, networks, TD3 loss, exploration, optimizers
     spec = T.make_model_spec(cfg)
@@ -67,9 +60,6 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
             cfg, spec, actor, loss, optim_actor, optim_critic, exploration, env, progress, logger
         )
         C.save_checkpoint(state, ckpt_path)
-
-    def crossed(every, before, now):
-        return now // every > before // every
 
     # ---- the TD3 loop
     bar = tqdm.tqdm(total=total, initial=progress["frames"], disable=not cfg.logger.progress_bar)
@@ -109,11 +99,11 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
         tic = now
         metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
         last = progress["frames"] >= total
-        if crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
+        if T.crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
             metrics.update(evaluator(progress["frames"], logger))
             tic = time.perf_counter()  # frames/s measures training, not evaluation
         logger.log(metrics, progress["frames"])
-        if crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
+        if T.crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
             checkpoint()
 
         for key, short in (("train/episode_reward", "reward"), ("eval/final_error_mean", "eval")):
