@@ -4,52 +4,47 @@
     python recipes/td3_image.py env.num_targets=4 env.sensor=range collector.total_frames=50000
     python recipes/td3_image.py --config-name config_image_paper  # ResNet-34, 200 x 200 (GPU)
     python recipes/td3_image.py resume=runs/td3_image-.../checkpoints/last.pt
-    python -m activeloc.evaluate --policy td3 --checkpoint runs/td3_image-.../checkpoints/last.pt
+    python -m activeloc.evaluate --policy checkpoint \\
+        --checkpoint runs/td3_image-.../checkpoints/last.pt
 
 The actor sees the summed belief histogram as an S x S image and the robot position; the loop
 is TorchRL's TD3: collect a batch with a noisy actor, store its transitions, run
 ``utd_ratio * frames`` critic updates with an actor and target update every
 ``policy_update_delay`` of them, evaluate and checkpoint every N frames.
+``td3_multimodal.py`` runs this same loop on the paper's multimodal vector.
 """
 
 from __future__ import annotations
 
-import time
-
 import hydra
 import torch
-import tqdm
 
 from activeloc import checkpoint as C
 from activeloc import training as T
 from activeloc.models import make_actor, make_critic
 
-RECIPE, OBS = "td3_image", "image"
+RECIPE, OBS, ALGO = "td3_image", "image", "td3"
 
 
 def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
-    """The TD3 loop; ``td3_multimodal.py`` runs it with ``obs="multimodal"``."""
     # ---- config, run folder, logger
-    cfg, resumed, device, run_dir, logger = T.start_run(cfg, recipe, obs)
+    cfg, resumed, device, run_dir, logger = T.start_run(cfg, recipe, obs, ALGO)
 
     # ---- env, networks, TD3 loss, exploration, optimizers
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
     actor = make_actor(spec, device)
     critic = make_critic(spec, device)
-    loss, target_updater = T.make_td3_loss(cfg, spec, actor, critic)
-    exploration = T.make_exploration(cfg, spec, actor)
-    optim_actor, optim_critic = T.make_optimizers(cfg, loss)
+    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
+    exploration = T.td3.make_exploration(cfg, spec, actor)
+    optim = T.td3.make_optimizers(cfg, loss)
     progress = {"frames": 0, "updates": 0}
     if resumed is not None:
-        progress = C.restore_training_state(
-            resumed, loss, optim_actor, optim_critic, exploration, env
-        )
+        progress = C.restore_training_state(resumed, loss, optim, env, exploration)
 
     # ---- collector, replay buffer, evaluation
-    total = cfg.collector.total_frames
     collector = None  # a resumed run that already reached total_frames only re-evaluates
-    if progress["frames"] < total:
+    if progress["frames"] < cfg.collector.total_frames:
         collector = T.make_collector(cfg, env, exploration, progress["frames"])
     buffer = T.make_replay_buffer(cfg, device)
     evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)
@@ -57,17 +52,39 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
 
     def checkpoint():
         state = C.training_state(
-            cfg, spec, actor, loss, optim_actor, optim_critic, exploration, env, progress, logger
+            cfg,
+            spec,
+            actor,
+            loss,
+            optim,
+            env,
+            progress,
+            logger,
+            algorithm=ALGO,
+            exploration=exploration,
         )
         C.save_checkpoint(state, ckpt_path)
 
-    # ---- the TD3 loop
-    bar = tqdm.tqdm(total=total, initial=progress["frames"], disable=not cfg.logger.progress_bar)
-    shown = {}
-    tic = time.perf_counter()
+    # ---- the TD3 update: a critic step, and every policy_update_delay an actor + target step
+    def update(sample, update_actor: bool) -> dict:
+        q_loss, _ = loss.value_loss(sample)
+        optim["critic"].zero_grad(set_to_none=True)
+        q_loss.backward()
+        optim["critic"].step()
+        out = {"train/q_loss": q_loss.detach()}
+        if update_actor:
+            a_loss, _ = loss.actor_loss(sample)
+            optim["actor"].zero_grad(set_to_none=True)
+            a_loss.backward()
+            optim["actor"].step()
+            target_updater.step()
+            out["train/actor_loss"] = a_loss.detach()
+        return out
+
+    # ---- the loop
+    book = T.Bookkeeper(cfg, progress, logger, evaluator, checkpoint)
     for batch in collector or ():
-        frames = batch.numel()
-        before, progress["frames"] = progress["frames"], progress["frames"] + frames
+        frames = book.start(batch)
         exploration[1].step(frames)
         buffer.extend(T.to_transitions(batch, spec.obs_keys))  # never the raw log_belief
 
@@ -77,47 +94,20 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
             for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
                 progress["updates"] += 1
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
-                sample = buffer.sample()  # already on the training device
-                losses.append(
-                    T.td3_update(
-                        loss, target_updater, optim_actor, optim_critic, sample, update_actor
-                    )
-                )
+                losses.append(update(buffer.sample(), update_actor))
             for key in ("train/q_loss", "train/actor_loss"):
                 vals = [d[key] for d in losses if key in d]
                 if vals:
                     metrics[key] = torch.stack(vals).mean().item()
-
-        done = batch["next", "done"]
-        if done.any():
-            metrics["train/episode_reward"] = batch["next", "episode_reward"][done].mean().item()
-            metrics["train/final_error"] = (
-                batch["next", "localization_error"].mean(-1, keepdim=True)[done].mean().item()
-            )
-        now = time.perf_counter()
-        metrics["train/fps"] = frames / (now - tic)
-        tic = now
         metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
-        last = progress["frames"] >= total
-        if T.crossed(cfg.eval.every_frames, before, progress["frames"]) or last:
-            metrics.update(evaluator(progress["frames"], logger))
-            tic = time.perf_counter()  # frames/s measures training, not evaluation
-        logger.log(metrics, progress["frames"])
-        if T.crossed(cfg.checkpoint.every_frames, before, progress["frames"]):
-            checkpoint()
-
-        for key, short in (("train/episode_reward", "reward"), ("eval/final_error_mean", "eval")):
-            if key in metrics:
-                shown[short] = f"{metrics[key]:.3f}"
-        bar.set_postfix(shown, refresh=False)
-        bar.update(frames)
-    bar.close()
+        book.finish(batch, metrics)
+    book.close()
     if collector is not None:
         collector.shutdown()
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()
-    return T.finish_run(cfg, run_dir, ckpt_path, logger, device, progress)
+    return T.finish_run(cfg, run_dir, ckpt_path, logger, device, progress, label=ALGO)
 
 
 @hydra.main(version_base=None, config_path=".", config_name="config_image")

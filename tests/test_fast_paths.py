@@ -108,9 +108,9 @@ def test_rollouts_and_kept_steps_are_the_same_with_and_without_the_pool():
         assert torch.equal(k["log_belief"], r["log_belief"])
 
 
-def test_collector_reuses_buffers_and_matches_a_pool_free_run():
+def test_collector_reuses_buffers_and_matches_a_pool_free_run(tiny_env):
     def run(pool_size):
-        env = ActiveLocalizationEnv(num_targets=2, grid_size=16, batch_size=(4,), seed=3)
+        env = tiny_env(max_steps=50, seed=3)
         if pool_size is None:
             env._belief_pool.get = lambda shape, dtype=torch.float32: torch.empty(
                 shape, dtype=dtype
@@ -187,5 +187,5 @@ def test_recipe_env_compile_reaches_the_train_and_eval_envs():
         {"env": {"num_targets": 2, "grid_size": 16, "num_envs": 2, "compile": True, "extra": {}}}
     )
     assert T.env_kwargs(cfg)["compile"] is True
-    ev = T._eval_config(cfg, episodes=2, seed=0, device="cpu")
+    ev = T.eval_config(cfg, episodes=2, seed=0, device="cpu")
     assert ev.compile is True and "compile" not in ev.env_kwargs

@@ -90,7 +90,7 @@ def test_the_checkpoint_actor_is_the_ppo_actors_deterministic_policy(tmp_path):
     state = load_checkpoint(out["checkpoint"])
     spec = T.make_model_spec(cfg)
     actor, value = make_ppo_actor(spec), make_value(spec)
-    loss, _ = T.make_ppo_loss(cfg, actor, value)
+    loss, _ = T.ppo.make_loss(cfg, actor, value)
     loss.load_state_dict(state["loss"])  # the trained stochastic actor and value net
     exported = make_actor(spec)
     exported.load_state_dict(state["actor"])
@@ -106,7 +106,7 @@ def test_the_checkpoint_actor_is_the_ppo_actors_deterministic_policy(tmp_path):
 
 def test_minibatches_cover_the_batch_once_per_epoch():
     td = TensorDict({"i": torch.arange(40)}, [40])
-    seen = [mb["i"] for mb in T.minibatches(td, 10)]
+    seen = [mb["i"] for mb in T.ppo.minibatches(td, 10)]
     assert [len(s) for s in seen] == [10] * 4
     assert sorted(torch.cat(seen).tolist()) == list(range(40))
     assert torch.cat(seen).tolist() != list(range(40))  # shuffled

@@ -42,6 +42,10 @@ def config(name: str, overrides=()):
 
 
 def recipe(name: str):
+    # As when Python runs a script: its own folder first on sys.path, so td3_multimodal.py
+    # finds td3_image.py beside it.
+    if str(RECIPES) not in sys.path:
+        sys.path.insert(0, str(RECIPES))
     spec = importlib.util.spec_from_file_location(name, RECIPES / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -126,13 +130,11 @@ def restore_into_fresh_objects(state):
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
     actor, critic = make_actor(spec), make_critic(spec)
-    loss, _ = T.make_td3_loss(cfg, spec, actor, critic)
-    exploration = T.make_exploration(cfg, spec, actor)
-    optim_actor, optim_critic = T.make_optimizers(cfg, loss)
-    progress = C.restore_training_state(
-        load_checkpoint(state), loss, optim_actor, optim_critic, exploration, env
-    )
-    return progress, loss, optim_critic, exploration, env, actor
+    loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
+    exploration = T.td3.make_exploration(cfg, spec, actor)
+    optim = T.td3.make_optimizers(cfg, loss)
+    progress = C.restore_training_state(load_checkpoint(state), loss, optim, env, exploration)
+    return progress, loss, optim["critic"], exploration, env, actor
 
 
 def test_resume_restores_identical_state_and_continues_to_the_new_total(tmp_path):

@@ -1,0 +1,178 @@
+"""Where the frames come from and where they are kept: the training env, the collectors
+(``collector.kind``: ``single``, ``multi_sync``, ``ray``), the replay buffer, and the key
+selection that keeps the raw beliefs out of both.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import RewardSum, TransformedEnv
+
+from activeloc.models import ModelSpec
+from activeloc.training.config import env_kwargs, make_model_spec, ray_settings
+from activeloc.transforms import make_env
+
+__all__ = [
+    "make_train_env",
+    "make_collector",
+    "make_replay_buffer",
+    "to_rollout",
+    "to_transitions",
+]
+
+
+def make_train_env(cfg: DictConfig, spec: ModelSpec, device) -> TransformedEnv:
+    """The batched training env (``env.num_envs`` envs) with the observation the model reads."""
+    env = make_env(
+        spec.obs,
+        image_size=spec.image_size,
+        image_dtype=spec.image_dtype,
+        antialias=spec.antialias,
+        normalize=spec.normalize,
+        bearing_encoding=spec.bearing_encoding,
+        batch_size=(cfg.env.num_envs,),
+        device=device,
+        seed=cfg.seed,
+        **env_kwargs(cfg),
+    )
+    env.append_transform(RewardSum())  # ("next", "episode_reward") for the logs
+    return env
+
+
+def _worker_env(config: dict, seed: int, device: str) -> TransformedEnv:
+    """A training env built in a collector worker process from a plain config dict."""
+    cfg = OmegaConf.create(config)
+    cfg.seed = seed
+    if cfg.num_threads:  # a Ray worker starts with torch's default thread count
+        torch.set_num_threads(cfg.num_threads)
+    return make_train_env(cfg, make_model_spec(cfg), device)
+
+
+def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
+    """Collects ``frames_per_batch`` frames per iteration until ``total_frames`` (minus done).
+
+    ``collector.kind``: ``single`` steps ``env`` in this process (TorchRL ``Collector``);
+    ``multi_sync`` runs ``collector.num_workers`` processes, each with its own batched env of
+    ``env.num_envs`` envs seeded ``seed + worker``, and returns their frames together
+    (``MultiSyncCollector``, the policy's weights pushed to the workers before each batch);
+    ``ray`` does the same with ``num_workers`` Ray actors (TorchRL's ``RayCollector``, synchronous,
+    one in-process ``Collector`` per actor, weights sent before each batch), on a local Ray
+    cluster started here (``collector.ray_address: null``) or on an existing one (``auto``,
+    ``ray://head:10001``), each actor reserving ``cpus_per_worker`` CPUs and
+    ``gpus_per_worker`` GPUs (its env on the training device only when that is > 0, else on
+    the CPU). For both, ``env`` only gives the device, and its generator does not drive
+    collection; batches are (num_workers, num_envs, T).
+    """
+    c = cfg.collector
+    kw = dict(
+        frames_per_batch=c.frames_per_batch,
+        total_frames=max(c.total_frames - frames_done, c.frames_per_batch),
+        # A resumed run already has a trained actor: no more uniformly random warm-up.
+        init_random_frames=c.init_random_frames if frames_done == 0 else 0,
+        # Nothing recurrent in the policy: the env needs no InitTracker / primers.
+        auto_register_policy_transforms=False,
+    )
+    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    if kind == "single":
+        return Collector(env, policy, device=env.device, **kw)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    if kind == "ray":
+        return _ray_collector(cfg, config, env.device, policy, kw)
+    # Worker processes unpickle the factories: partials of a module-level function pickle.
+    factories = [
+        functools.partial(_worker_env, config, cfg.seed + i, str(env.device))
+        for i in range(c.num_workers)
+    ]
+    return MultiSyncCollector(
+        factories,
+        policy,
+        device=env.device,
+        num_threads=cfg.num_threads,
+        # Push the trained weights to the workers before every batch (a CPU policy's weights
+        # are shared memory already; a copy on another device is not).
+        update_at_each_batch=True,
+        **kw,
+    )
+
+
+def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
+    """``RayCollector`` over ``collector.num_workers`` actors; see :func:`make_collector`."""
+    from torchrl.collectors.distributed import RayCollector
+
+    c, ray = cfg.collector, ray_settings(cfg)
+    worker_device = str(device) if ray["gpus_per_worker"] > 0 else "cpu"
+    factories = [
+        functools.partial(_worker_env, config, cfg.seed + i, worker_device)
+        for i in range(c.num_workers)
+    ]
+    if ray["ray_address"] is None:  # a fresh local cluster, sized so that every actor fits
+        cpus = max(os.cpu_count() or 1, math.ceil(c.num_workers * ray["cpus_per_worker"]))
+        init = {"address": "local", "num_cpus": cpus, "include_dashboard": False}
+    else:
+        init = {"address": ray["ray_address"]}
+    collector = RayCollector(
+        factories,
+        policy,
+        collector_class=Collector,
+        # The single collector's keyword, for the collector inside each actor.
+        collector_kwargs={"auto_register_policy_transforms": kw["auto_register_policy_transforms"]},
+        ray_init_config={**init, "ignore_reinit_error": True, "log_to_driver": False},
+        remote_configs={"num_cpus": ray["cpus_per_worker"], "num_gpus": ray["gpus_per_worker"]},
+        sync=True,  # one batch = every actor's frames, all from the same weights
+        update_after_each_batch=True,
+        device=worker_device,
+        storing_device=worker_device,
+        frames_per_batch=kw["frames_per_batch"],
+        total_frames=kw["total_frames"],
+        init_random_frames=kw["init_random_frames"],
+    )
+    # TorchRL 0.14.1's RayCollector lacks the attribute BaseCollector.__len__ reads, so
+    # bool(collector) (the recipes' ``collector or ()``) would raise AttributeError.
+    if not hasattr(collector, "requested_frames_per_batch"):
+        collector.requested_frames_per_batch = kw["frames_per_batch"]
+    try:
+        collector.update_policy_weights_()  # the actors start from the driver's weights
+    except Exception as err:
+        # Release the actors, the weight-sync actor and a cluster started here *now*: left to the
+        # garbage collector, TorchRL's weight-sync scheme calls Ray after Ray is shut down, which
+        # starts a new Ray instance and can block the process.
+        collector.shutdown()
+        raise RuntimeError(
+            "collector.kind=ray: the Ray workers did not join the weight synchronization "
+            f"({type(err).__name__}: {err}). TorchRL waits 60 s for them; on an overloaded "
+            "machine start fewer workers (collector.num_workers) or leave free CPUs"
+        ) from err
+    return collector
+
+
+def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
+    """Uniform replay over a LazyTensorStorage on the training device."""
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(cfg.replay_buffer.size, device=device),
+        batch_size=cfg.optim.batch_size,
+    )
+
+
+def to_rollout(batch: TensorDictBase, obs_keys, extra=()) -> TensorDictBase:
+    """A collected batch, same shape, holding only the observations, action and ``extra`` keys.
+
+    Selecting keys drops ``log_belief`` (m x G x G floats per state, at the root and under
+    ``"next"``), the truth and the env bookkeeping, so a step costs two observations.
+    """
+    keys = [*obs_keys, "action", *extra]
+    keys += [("next", k) for k in (*obs_keys, "reward", "done", "terminated", "truncated")]
+    return batch.select(*keys)
+
+
+def to_transitions(batch: TensorDictBase, obs_keys) -> TensorDictBase:
+    """Flatten a collected (N, T) batch to (N * T,) transitions holding only what the
+    off-policy losses read."""
+    return to_rollout(batch.reshape(-1), obs_keys)

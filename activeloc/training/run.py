@@ -1,0 +1,231 @@
+"""A run's frame: its start (resume, validation, device, threads, seed, folder, loggers), the
+bookkeeping every training loop shares (metrics, evaluation, checkpoints, progress bar), and
+its end (curves, final evaluation, the command line's error guard).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+import tqdm
+from omegaconf import DictConfig, OmegaConf
+
+from activeloc.checkpoint import CheckpointError, resume_config
+from activeloc.training.config import ConfigError, validate_config
+
+__all__ = [
+    "start_run",
+    "crossed",
+    "resolve_device",
+    "make_run_dir",
+    "RunLogger",
+    "make_logger",
+    "Bookkeeper",
+    "finish_run",
+    "run_or_exit",
+]
+
+
+def start_run(cfg: DictConfig, recipe: str, obs: str, algorithm: str = "td3"):
+    """A recipe's first steps: resume, validate, device, threads, seed, run folder and logger.
+
+    Returns ``(cfg, resumed, device, run_dir, logger)``; ``cfg`` is the resumed run's config
+    when ``cfg.resume`` names a checkpoint (``resumed`` its state, else None).
+    """
+    cfg, resumed = resume_config(cfg)
+    validate_config(cfg, obs=obs, algorithm=algorithm)
+    device = resolve_device(cfg.device)
+    if cfg.num_threads:
+        torch.set_num_threads(cfg.num_threads)
+    torch.manual_seed(cfg.seed)
+    run_dir = make_run_dir(cfg, recipe)
+    return cfg, resumed, device, run_dir, make_logger(cfg, run_dir, resumed)
+
+
+def crossed(every: int, before: int, now: int) -> bool:
+    """Whether a multiple of ``every`` frames lies in (before, now]: time to evaluate / save."""
+    return now // every > before // every
+
+
+def resolve_device(name) -> torch.device:
+    """``None`` / ``"auto"``: CUDA when available, else CPU; otherwise the named device."""
+    if name in (None, "auto"):
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError) as err:
+        raise ConfigError(f"device must be null, auto, cpu or cuda[:N], got {name!r}") from err
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device={name!r} was requested but CUDA is not available")
+    return device
+
+
+def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
+    """``cfg.run_dir`` or ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, created with its sub-folders."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path("runs") / f"{recipe}-{stamp}"
+    for sub in ("checkpoints", "plots"):
+        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+    return run_dir
+
+
+class RunLogger:
+    """Fans scalars out to TorchRL loggers and keeps a history for checkpoints and plots."""
+
+    def __init__(self, loggers: dict, history: dict | None = None):
+        self.loggers = loggers  # backend name -> torchrl Logger
+        self.history = history if history is not None else {}  # name -> [[step, value], ...]
+
+    def log(self, metrics: dict, step: int) -> None:
+        for name, value in metrics.items():
+            value = float(value)
+            self.history.setdefault(name, []).append([int(step), value])
+            for logger in self.loggers.values():
+                logger.log_scalar(name, value, step=step)
+
+    def log_image(self, name: str, path: Path, step: int) -> None:
+        """Images go to wandb; the PNG file on disk is the CSV backend's copy."""
+        if "wandb" in self.loggers:
+            import wandb
+
+            self.loggers["wandb"].experiment.log({name: wandb.Image(str(path))}, step=step)
+
+    def wandb_id(self) -> str | None:
+        w = self.loggers.get("wandb")
+        return getattr(w.experiment, "id", None) if w is not None else None
+
+    def close(self) -> None:
+        if "wandb" in self.loggers:
+            self.loggers["wandb"].experiment.finish()
+
+
+def make_logger(cfg: DictConfig, run_dir: Path, resume_state: dict | None = None) -> RunLogger:
+    """TorchRL loggers named in ``logger.backends``; wandb offline unless ``wandb_mode=online``."""
+    loggers = {}
+    name = cfg.logger.exp_name or run_dir.name
+    if "csv" in cfg.logger.backends:
+        from torchrl.record.loggers import CSVLogger
+
+        loggers["csv"] = CSVLogger(exp_name="csv", log_dir=str(run_dir), video_format="pt")
+    if "wandb" in cfg.logger.backends and cfg.logger.wandb_mode != "disabled":
+        from torchrl.record.loggers import WandbLogger
+
+        mode = cfg.logger.wandb_mode
+        if mode == "offline":  # no account, no network, never a login prompt
+            os.environ["WANDB_MODE"] = "offline"
+        os.environ.setdefault("WANDB_SILENT", "true")
+        saved_id = (resume_state or {}).get("logger", {}).get("wandb_id")
+        loggers["wandb"] = WandbLogger(
+            exp_name=name,
+            offline=mode == "offline",
+            save_dir=str(run_dir),
+            id=saved_id,
+            project=cfg.logger.project,
+            mode=mode,
+            config=OmegaConf.to_container(cfg, resolve=True),
+            log_env_packages=False,
+        )
+    history = (resume_state or {}).get("history")
+    return RunLogger(loggers, history=dict(history) if history else None)
+
+
+class Bookkeeper:
+    """What every training loop does around its algorithm, once per collected batch.
+
+    :meth:`start` counts the batch's frames into ``progress``; :meth:`finish` adds the episode
+    metrics and frames/s to the algorithm's ``metrics``, evaluates every ``eval.every_frames``
+    (and at the end), logs, calls ``save`` every ``checkpoint.every_frames``, and moves the
+    progress bar, whose postfix shows the metrics named in ``show`` (metric -> short label).
+    """
+
+    def __init__(
+        self,
+        cfg: DictConfig,
+        progress: dict,
+        logger: RunLogger,
+        evaluator: Callable[[int, RunLogger], dict],
+        save: Callable[[], None],
+        show: dict[str, str] | None = None,
+    ):
+        self.cfg, self.progress, self.logger = cfg, progress, logger
+        self.evaluator, self.save = evaluator, save
+        self.show = show or {"train/episode_reward": "reward", "eval/final_error_mean": "eval"}
+        self.shown: dict[str, str] = {}
+        self.bar = tqdm.tqdm(
+            total=cfg.collector.total_frames,
+            initial=progress["frames"],
+            disable=not cfg.logger.progress_bar,
+        )
+        self.before = progress["frames"]
+        self.tic = time.perf_counter()
+
+    def start(self, batch) -> int:
+        """Count a collected batch; returns its number of frames."""
+        frames = batch.numel()
+        self.before = self.progress["frames"]
+        self.progress["frames"] += frames
+        return frames
+
+    def finish(self, batch, metrics: dict) -> None:
+        frames, now_frames = batch.numel(), self.progress["frames"]
+        done = batch["next", "done"]
+        if done.any():
+            metrics["train/episode_reward"] = batch["next", "episode_reward"][done].mean().item()
+            metrics["train/final_error"] = (
+                batch["next", "localization_error"].mean(-1, keepdim=True)[done].mean().item()
+            )
+        now = time.perf_counter()
+        metrics["train/fps"] = frames / (now - self.tic)
+        self.tic = now
+        last = now_frames >= self.cfg.collector.total_frames
+        if crossed(self.cfg.eval.every_frames, self.before, now_frames) or last:
+            metrics.update(self.evaluator(now_frames, self.logger))
+            self.tic = time.perf_counter()  # frames/s measures training, not evaluation
+        self.logger.log(metrics, now_frames)
+        if crossed(self.cfg.checkpoint.every_frames, self.before, now_frames):
+            self.save()
+        for key, short in self.show.items():
+            if key in metrics:
+                self.shown[short] = f"{metrics[key]:.3f}"
+        self.bar.set_postfix(self.shown, refresh=False)
+        self.bar.update(frames)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, label="td3") -> dict:
+    """A recipe's ending, after its final checkpoint: curves, final evaluation, summary."""
+    from activeloc.training.evaluation import final_evaluation, plot_history
+
+    plot_history(logger.history, run_dir / "plots" / "training_curves.png")
+    results = {}
+    if cfg.eval.final_episodes > 0:
+        results = final_evaluation(cfg, ckpt_path, device, run_dir, label=label)
+        print((run_dir / "results.md").read_text())
+    logger.close()
+    print(
+        f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy checkpoint "
+        f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
+        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
+    )
+    return {
+        "run_dir": str(run_dir),
+        "checkpoint": str(ckpt_path),
+        "results": results,
+        "progress": progress,
+    }
+
+
+def run_or_exit(train, cfg) -> None:
+    """Run a recipe's ``train(cfg)``; bad configs and checkpoints exit 2 with a one-line error."""
+    try:
+        train(cfg)
+    except (ConfigError, CheckpointError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
