@@ -1,18 +1,20 @@
-"""TD3 checkpoints: atomic writes, safe loading, and the trained actor as an evaluation policy.
+"""Checkpoints: atomic writes, safe loading, and the trained actor as an evaluation policy.
 
 A checkpoint is one ``torch.save`` file holding only tensors and plain Python containers, so it
-is read back with ``torch.load(weights_only=True)`` (no pickled code runs). The TD3 recipes
-write these keys:
+is read back with ``torch.load(weights_only=True)`` (no pickled code runs). Every recipe (TD3,
+SAC, PPO, distillation) writes the same layout, so one loader serves them all:
 
 ===============  ===============================================================================
 key              content
 ===============  ===============================================================================
-``format``       ``"activeloc.td3"`` (and ``version``)
+``format``       ``"activeloc.checkpoint"`` (and ``version``); ``"activeloc.td3"`` files of
+                 version 1 still load
+``algorithm``    the recipe's algorithm (``"td3"``, ``"sac"``, ``"ppo"``, ...)
 ``model``        :class:`~activeloc.models.ModelSpec` as a dict: rebuilds networks and observation
-``actor``        the actor's ``state_dict``
-``loss``         ``TD3Loss.state_dict()``: actor, twin critics and their target copies
-``optim``        ``{"actor": ..., "critic": ...}`` Adam states
-``exploration``  the exploration module's state (its annealed noise scale)
+``actor``        the deterministic actor's ``state_dict`` (:func:`~activeloc.models.make_actor`)
+``loss``         the TorchRL loss's ``state_dict``: its networks and their target copies
+``optim``        optimizer states by name (``actor``, ``critic``, and SAC's ``alpha``)
+``exploration``  TD3's exploration module state (its annealed noise scale); absent otherwise
 ``progress``     ``{"frames": int, "updates": int, ...}``
 ``rng``          torch (CPU, CUDA) and training-env generator states
 ``config``       the run's resolved config as a plain dict
@@ -38,6 +40,7 @@ from activeloc.models import ModelSpec, make_actor
 
 __all__ = [
     "FORMAT",
+    "LEGACY_FORMATS",
     "VERSION",
     "CheckpointError",
     "save_checkpoint",
@@ -49,10 +52,12 @@ __all__ = [
     "resume_config",
 ]
 
-FORMAT = "activeloc.td3"
-VERSION = 1
+FORMAT = "activeloc.checkpoint"
+VERSION = 2
+# Version 1 files, written before the format was named for what it holds rather than for TD3.
+LEGACY_FORMATS = {"activeloc.td3": 1}
 REQUIRED_KEYS = ("format", "version", "model", "actor")
-TRAINING_KEYS = ("loss", "optim", "exploration", "progress", "rng", "config")
+TRAINING_KEYS = ("loss", "optim", "progress", "rng", "config")
 # Run-control fields a resumed run takes from the command line; the rest comes from the checkpoint.
 RESUME_OVERRIDABLE = ("device", "resume", "run_dir", "collector.total_frames", "logger", "eval")
 
@@ -83,7 +88,7 @@ def save_checkpoint(state: dict, path) -> Path:
 
 
 def load_checkpoint(path, map_location="cpu") -> dict:
-    """Read a TD3 checkpoint safely (``weights_only=True``) and check that it is one of ours.
+    """Read a checkpoint safely (``weights_only=True``) and check that it is one of ours.
 
     Raises ``FileNotFoundError`` if ``path`` does not exist and :class:`CheckpointError` if it
     cannot be read or lacks the expected keys.
@@ -98,13 +103,19 @@ def load_checkpoint(path, map_location="cpu") -> dict:
             f"checkpoint {str(path)!r} is corrupt or not a torch checkpoint: "
             f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
         ) from err
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
+    fmt = state.get("format") if isinstance(state, dict) else None
+    if fmt != FORMAT and fmt not in LEGACY_FORMATS:
         raise CheckpointError(
-            f"{str(path)!r} is not an activeloc TD3 checkpoint (expected format={FORMAT!r})"
+            f"{str(path)!r} is not an activeloc checkpoint (expected format={FORMAT!r})"
         )
     missing = [k for k in REQUIRED_KEYS if k not in state]
     if missing:
         raise CheckpointError(f"checkpoint {str(path)!r} lacks the key(s) {missing}")
+    if fmt in LEGACY_FORMATS and state["version"] > LEGACY_FORMATS[fmt]:
+        raise CheckpointError(
+            f"checkpoint {str(path)!r} claims format {fmt!r} version {state['version']}, which "
+            "was never written"
+        )
     if state["version"] > VERSION:
         raise CheckpointError(
             f"checkpoint {str(path)!r} has version {state['version']}; this code reads <= {VERSION}"
@@ -176,7 +187,7 @@ def _check_env(spec: ModelSpec, env, path) -> None:
 
 
 def load_actor(path, env, device=None) -> DeployedActor:
-    """The trained actor of a TD3 checkpoint as a policy for ``env`` (a base or transformed env).
+    """The trained actor of a checkpoint (any recipe) as a policy for ``env`` (base or transformed).
 
     The image actor runs for any number of targets and grid size (the image is always resized to
     the trained S x S); the multimodal actor needs the trained ``num_targets`` and sensor.
@@ -207,31 +218,73 @@ def _rng_state(env) -> dict:
 
 
 def training_state(
-    cfg, spec, actor, loss, optim_actor, optim_critic, exploration, env, progress: dict, logger
+    cfg,
+    spec,
+    actor,
+    loss,
+    optimizers: dict,
+    env,
+    progress: dict,
+    logger,
+    *,
+    algorithm: str,
+    exploration=None,
 ) -> dict:
-    """Everything a resumed run needs, as tensors and plain containers (``weights_only`` safe)."""
-    return {
+    """Everything a resumed run needs, as tensors and plain containers (``weights_only`` safe).
+
+    ``actor`` is the deterministic actor that evaluation loads; ``optimizers`` maps names to
+    optimizers; ``exploration`` is TD3's noise module (None for algorithms without one).
+    """
+    state = {
         "format": FORMAT,
         "version": VERSION,
+        "algorithm": algorithm,
         "model": spec.to_dict(),
         "actor": actor.state_dict(),
         "loss": loss.state_dict(),
-        "optim": {"actor": optim_actor.state_dict(), "critic": optim_critic.state_dict()},
-        "exploration": exploration.state_dict(),
+        "optim": {name: opt.state_dict() for name, opt in optimizers.items()},
         "progress": dict(progress),
         "rng": _rng_state(env),
         "config": OmegaConf.to_container(cfg, resolve=True),
         "history": logger.history,
         "logger": {"wandb_id": logger.wandb_id()},
     }
+    if exploration is not None:
+        state["exploration"] = exploration.state_dict()
+    return state
 
 
-def restore_training_state(state, loss, optim_actor, optim_critic, exploration, env) -> dict:
+def _legacy_optim(state: dict) -> dict:
+    """Version-1 SAC files kept ``log_alpha`` as a second param group of the critic optimizer;
+    split it into its own ``alpha`` optimizer state."""
+    optim = dict(state["optim"])
+    critic = optim.get("critic")
+    if "alpha" in optim or critic is None or len(critic["param_groups"]) != 2:
+        return optim
+    groups = critic["param_groups"]
+    (alpha_idx,) = groups[1]["params"]
+    optim["critic"] = {
+        "state": {i: s for i, s in critic["state"].items() if i in groups[0]["params"]},
+        "param_groups": [groups[0]],
+    }
+    alpha_state = {0: critic["state"][alpha_idx]} if alpha_idx in critic["state"] else {}
+    optim["alpha"] = {"state": alpha_state, "param_groups": [{**groups[1], "params": [0]}]}
+    return optim
+
+
+def restore_training_state(state, loss, optimizers: dict, env, exploration=None) -> dict:
     """Load a :func:`training_state` into freshly built objects; returns the progress dict."""
     loss.load_state_dict(state["loss"])
-    optim_actor.load_state_dict(state["optim"]["actor"])
-    optim_critic.load_state_dict(state["optim"]["critic"])
-    exploration.load_state_dict(state["exploration"])
+    saved = _legacy_optim(state)
+    missing = sorted(set(optimizers) - set(saved))
+    if missing:
+        raise CheckpointError(f"checkpoint holds no optimizer state for {missing}")
+    for name, opt in optimizers.items():
+        opt.load_state_dict(saved[name])
+    if exploration is not None:
+        if "exploration" not in state:
+            raise CheckpointError("checkpoint holds no exploration state to resume TD3 with")
+        exploration.load_state_dict(state["exploration"])
     rng = state["rng"]
     torch.set_rng_state(rng["torch"].cpu())
     env.base_env.rng.set_state(rng["env"].cpu())

@@ -248,7 +248,7 @@ class ActiveLocalizationEnv(EnvBase):
     def _make_specs(self):
         p, b, dev = self.params, self.batch_size, self.device
         m, G, L = p.num_targets, p.grid_size, p.area_size
-        if p.sensor == "bearing":
+        if self.sensor.periodic:  # an angle, reported wrapped to (-pi, pi]
             meas = Bounded(-math.pi, math.pi, shape=(*b, m), device=dev)
         else:
             meas = Unbounded(shape=(*b, m), device=dev)

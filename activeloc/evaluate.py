@@ -53,24 +53,32 @@ class EpisodeStats:
     measured_at_reset: bool = True
 
 
+# The policy names that load a trained actor from --checkpoint ("td3": the name before SAC, PPO
+# and distilled actors shared the checkpoint format).
+CHECKPOINT_POLICIES = ("checkpoint", "td3")
+
+
 def load_policy(name: str, env: ActiveLocalizationEnv, checkpoint: str | None = None, seed=0):
     """A policy (``td -> td`` writing ``"action"``) from its name.
 
-    Planner names come from :func:`activeloc.planners.make_planner`; ``td3`` loads a trained actor
-    from ``checkpoint`` (see the TD3 recipes).
+    Planner names come from :func:`activeloc.planners.make_planner`; ``checkpoint`` (alias
+    ``td3``, its older name) loads the trained actor of any recipe's ``checkpoint`` file.
     """
-    if name == "td3":
+    if name in CHECKPOINT_POLICIES:
         if checkpoint is None:
-            raise ValueError("--policy td3 needs --checkpoint PATH (a TD3 recipe checkpoint)")
+            raise ValueError(f"--policy {name} needs --checkpoint PATH (a recipe's checkpoint)")
         from activeloc.checkpoint import load_actor
 
         return load_actor(checkpoint, env)
     if checkpoint is not None:
-        raise ValueError(f"--checkpoint is only used with --policy td3, not with {name!r}")
+        raise ValueError(
+            f"--checkpoint is only used with --policy checkpoint (or td3), not with {name!r}"
+        )
     from activeloc.planners import PLANNERS, make_planner
 
     if name not in PLANNERS:
-        raise ValueError(f"unknown policy {name!r}; choose one of {sorted(PLANNERS) + ['td3']}")
+        choices = sorted(PLANNERS) + list(CHECKPOINT_POLICIES)
+        raise ValueError(f"unknown policy {name!r}; choose one of {choices}")
     # Only stochastic planners take a seed; the others are deterministic given the env's draws.
     takes_seed = "seed" in inspect.signature(PLANNERS[name]).parameters
     return make_planner(name, env, **({"seed": seed} if takes_seed else {}))
@@ -301,8 +309,14 @@ def main(argv=None) -> int:
         prog="python -m activeloc.evaluate",
         description="Evaluate a policy (planner or trained TD3 actor) over batched episodes.",
     )
-    ap.add_argument("--policy", default="random", help="planner name or 'td3' (with --checkpoint)")
-    ap.add_argument("--checkpoint", default=None, help="TD3 checkpoint for --policy td3")
+    ap.add_argument(
+        "--policy",
+        default="random",
+        help="planner name, or 'checkpoint' (alias 'td3') with --checkpoint",
+    )
+    ap.add_argument(
+        "--checkpoint", default=None, help="a recipe's checkpoint, for --policy checkpoint"
+    )
     ap.add_argument("--compare", default=None, help="comma-separated policies: Table I/II layout")
     ap.add_argument("--sensor", default="bearing", help="bearing | range (comma list w/ --compare)")
     ap.add_argument("--num-targets", default="4", help="m (comma list with --compare)")

@@ -42,6 +42,8 @@ from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import MLP, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
 
+from activeloc.sensors import make_sensor
+
 __all__ = [
     "OBS_KINDS",
     "ENCODERS",
@@ -54,7 +56,7 @@ __all__ = [
     "make_sac_actor",
     "make_ppo_actor",
     "make_value",
-    "sac_deterministic_actor",
+    "export_deterministic_actor",
     "heading_spec",
     "tanh_spec",
     "WrapHeading",
@@ -118,7 +120,9 @@ class ModelSpec:
 
     def observation_size(self) -> int:
         """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings."""
-        per_target = 4 if (self.sensor == "bearing" and self.bearing_encoding == "cossin") else 3
+        # A periodic measurement (an angle) is fed as (cos, sin) with the cossin encoding.
+        periodic = make_sensor(self.sensor).periodic
+        per_target = 4 if (periodic and self.bearing_encoding == "cossin") else 3
         return 2 + per_target * self.num_targets
 
     def to_dict(self) -> dict:
@@ -321,8 +325,9 @@ class _Chain(nn.Sequential):
 def make_sac_actor(spec: ModelSpec, device=None, return_log_prob=False) -> ProbabilisticActor:
     """Stochastic SAC actor: heading ~ TanhNormal(loc, scale) on [-k pi, k pi], ``action`` (*B, 1).
 
-    The network is the TD3 actor's with a second output (the scale), so its deterministic action
-    ``k pi tanh(loc)`` is exactly a TD3 actor's and :func:`sac_deterministic_actor` exports it.
+    The network is :func:`make_actor`'s with a second output (the scale), so its deterministic
+    action ``k pi tanh(loc)`` is exactly such an actor's and :func:`export_deterministic_actor`
+    exports it.
     The heading is not wrapped here (SACLoss needs the distribution's own support); the env and
     the critic's (cos, sin) features treat a heading past pi as the same move.
     ``return_log_prob=True`` also writes ``action_log_prob`` (what PPO's ratio needs).
@@ -348,8 +353,9 @@ def make_sac_actor(spec: ModelSpec, device=None, return_log_prob=False) -> Proba
 def make_ppo_actor(spec: ModelSpec, device=None) -> ProbabilisticActor:
     """The PPO actor: :func:`make_sac_actor`'s TanhNormal heading, writing ``action_log_prob``.
 
-    Same network and layout as the SAC actor, so :func:`sac_deterministic_actor` exports its
-    deterministic policy ``k pi tanh(loc)`` as a TD3-shaped actor for checkpoints and evaluation.
+    Same network and layout as the SAC actor, so :func:`export_deterministic_actor` exports its
+    deterministic policy ``k pi tanh(loc)`` as a :func:`make_actor` network for checkpoints and
+    evaluation.
     """
     return make_sac_actor(spec, device, return_log_prob=True)
 
@@ -389,14 +395,18 @@ def make_value(spec: ModelSpec, device=None) -> ValueOperator:
     return ValueOperator(net.to(device), in_keys=list(spec.obs_keys))
 
 
-def sac_deterministic_actor(spec: ModelSpec, sac_actor: ProbabilisticActor):
-    """The SAC actor's deterministic policy as a :func:`make_actor` network (a copy).
+def export_deterministic_actor(spec: ModelSpec, stochastic_actor: ProbabilisticActor):
+    """A TanhNormal actor's deterministic policy as a :func:`make_actor` network (a copy).
+
+    Works for the SAC and PPO actors (:func:`make_sac_actor`, :func:`make_ppo_actor`).
 
     ``TanhNormal``'s deterministic sample is ``k pi tanh(loc)``; ``loc`` is the first of the two
-    outputs, so the last layer's first row gives a TD3-shaped actor that checkpoints,
+    outputs, so the last layer's first row gives the deterministic actor that checkpoints,
     :func:`~activeloc.checkpoint.load_actor` and ``activeloc.evaluate`` read unchanged.
     """
-    src = next(m for m in sac_actor.modules() if isinstance(m, (ImageActorNet, VectorActorNet)))
+    src = next(
+        m for m in stochastic_actor.modules() if isinstance(m, (ImageActorNet, VectorActorNet))
+    )
     device = next(src.parameters()).device
     det = make_actor(spec, device)
     dst = next(m for m in det.modules() if isinstance(m, (ImageActorNet, VectorActorNet)))

@@ -77,7 +77,7 @@ def test_missing_foreign_and_unsafe_files_are_refused(tmp_path):
     with pytest.raises(FileNotFoundError, match="does not exist"):
         load_checkpoint(tmp_path / "nope.pt")
     torch.save({"weights": torch.zeros(2)}, tmp_path / "foreign.pt")
-    with pytest.raises(CheckpointError, match="not an activeloc TD3 checkpoint"):
+    with pytest.raises(CheckpointError, match="not an activeloc checkpoint"):
         load_checkpoint(tmp_path / "foreign.pt")
     with open(tmp_path / "code.pt", "wb") as f:  # a pickle that would import code
         pickle.dump({"format": FORMAT, "obj": ModelSpec()}, f, protocol=2)
@@ -119,18 +119,56 @@ def test_image_actor_runs_with_other_target_counts_and_grids(tmp_path):
     assert stats.errors.shape == (2, 4, 5)
 
 
-def test_multimodal_actor_refuses_a_different_target_count_or_sensor(tmp_path):
+def test_multimodal_actor_refuses_a_different_target_count_or_sensor(tmp_path, tiny_env):
     state, _ = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
     save_checkpoint(state, tmp_path / "a.pt")
     with pytest.raises(CheckpointError, match="num_targets=2"):
-        load_actor(tmp_path / "a.pt", ActiveLocalizationEnv(num_targets=3, grid_size=16))
+        load_actor(tmp_path / "a.pt", tiny_env(num_targets=3))
     with pytest.raises(CheckpointError, match="sensor='bearing'"):
-        load_actor(tmp_path / "a.pt", ActiveLocalizationEnv(2, "range", grid_size=16))
+        load_actor(tmp_path / "a.pt", tiny_env(sensor="range"))
 
 
-def test_weights_that_do_not_fit_the_spec_are_refused(tmp_path):
+def test_weights_that_do_not_fit_the_spec_are_refused(tmp_path, tiny_env):
     state, _ = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
     state["model"] = ModelSpec(obs="multimodal", num_targets=2, hidden=(32, 32)).to_dict()
     save_checkpoint(state, tmp_path / "a.pt")
     with pytest.raises(CheckpointError, match="do not match"):
-        load_actor(tmp_path / "a.pt", ActiveLocalizationEnv(num_targets=2, grid_size=16))
+        load_actor(tmp_path / "a.pt", tiny_env())
+
+
+def test_version_1_td3_format_files_still_load_and_evaluate(tmp_path, tiny_env):
+    state, actor = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
+    state.update(format="activeloc.td3", version=1)  # as written before the neutral name
+    save_checkpoint(state, tmp_path / "old.pt")
+    policy = load_actor(tmp_path / "old.pt", tiny_env())
+    for key, value in actor.state_dict().items():
+        torch.testing.assert_close(policy.actor.state_dict()[key], value)
+    state["version"] = 2  # the old name never had a version 2
+    save_checkpoint(state, tmp_path / "bad.pt")
+    with pytest.raises(CheckpointError, match="never written"):
+        load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_a_version_1_sac_optimizer_with_log_alpha_in_the_critic_group_resumes_split():
+    from activeloc.checkpoint import _legacy_optim
+
+    critic_params = [torch.nn.Parameter(torch.randn(3)), torch.nn.Parameter(torch.randn(2))]
+    log_alpha = torch.nn.Parameter(torch.zeros(()))
+    legacy = torch.optim.Adam(
+        [{"params": critic_params, "lr": 1e-3}, {"params": [log_alpha], "lr": 3e-4}]
+    )
+    for _ in range(3):  # give every parameter an Adam state
+        legacy.zero_grad()
+        (sum(p.sum() for p in critic_params) + 2 * log_alpha).backward()
+        legacy.step()
+    old = {"optim": {"actor": {}, "critic": legacy.state_dict()}}
+    split = _legacy_optim(old)
+    critic = torch.optim.Adam([torch.nn.Parameter(p.detach().clone()) for p in critic_params])
+    alpha = torch.optim.Adam([torch.nn.Parameter(log_alpha.detach().clone())])
+    critic.load_state_dict(split["critic"])
+    alpha.load_state_dict(split["alpha"])
+    ref = legacy.state_dict()["state"]
+    torch.testing.assert_close(alpha.state_dict()["state"][0]["exp_avg"], ref[2]["exp_avg"])
+    torch.testing.assert_close(critic.state_dict()["state"][1]["exp_avg_sq"], ref[1]["exp_avg_sq"])
+    assert alpha.param_groups[0]["lr"] == 3e-4 and critic.param_groups[0]["lr"] == 1e-3
+    assert _legacy_optim({"optim": split}) == split  # a current file is left as it is

@@ -72,7 +72,7 @@ def test_authors_conventions_run(capsys):
     [
         (["--policy", "nonsense"], "unknown policy 'nonsense'"),
         (["--policy", "td3"], "needs --checkpoint"),
-        (["--policy", "random", "--checkpoint", "x.pt"], "only used with --policy td3"),
+        (["--policy", "random", "--checkpoint", "x.pt"], "only used with --policy checkpoint"),
         (["--policy", "random", "--episodes", "0"], "episodes must be >= 1"),
         (["--policy", "random", "--num-targets", "1,2"], "need --compare"),
     ],

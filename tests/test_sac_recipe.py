@@ -13,7 +13,7 @@ from test_recipes import RECIPES, TINY, config, recipe, run
 
 from activeloc import training as T
 from activeloc.checkpoint import load_actor, load_checkpoint
-from activeloc.models import make_actor, make_sac_actor, sac_deterministic_actor
+from activeloc.models import export_deterministic_actor, make_actor, make_sac_actor
 from activeloc.transforms import make_env
 
 
@@ -25,7 +25,11 @@ def test_sac_recipe_end_to_end_the_cli_and_resume(tmp_path):
     state = load_checkpoint(ckpt)
     assert state["algorithm"] == "sac"
     assert state["progress"] == {"frames": 160, "updates": 16}  # 0.1 x 40 per batch, 4 batches
-    assert len(state["optim"]["critic"]["param_groups"]) == 2  # critics, then log_alpha
+    # The critics and log_alpha have an optimizer each (no parameter group shares a slot).
+    assert set(state["optim"]) == {"actor", "critic", "alpha"}
+    assert len(state["optim"]["critic"]["param_groups"]) == 1
+    assert state["optim"]["alpha"]["param_groups"][0]["params"] == [0]
+    assert "exploration" not in state  # SAC has no noise module
     # Temperature auto-tuning moved alpha away from alpha_init = 1.
     alphas = [v for _, v in state["history"]["train/alpha"]]
     assert alphas and all(a != 1.0 for a in alphas)
@@ -50,7 +54,7 @@ def test_sac_recipe_end_to_end_the_cli_and_resume(tmp_path):
     after = load_checkpoint(ckpt)
     assert after["progress"] == {"frames": 240, "updates": 24}
     assert [s for s, _ in after["history"]["eval/final_error_mean"]] == [80, 160, 240]
-    step = after["optim"]["critic"]["state"][len(after["optim"]["critic"]["state"]) - 1]["step"]
+    step = after["optim"]["alpha"]["state"][0]["step"]
     assert int(step) == 24  # log_alpha's Adam state was restored, not restarted
 
 
@@ -59,7 +63,7 @@ def test_the_exported_actor_is_the_sac_actors_deterministic_policy():
     spec = T.make_model_spec(cfg)
     sac = make_sac_actor(spec)
     obs = TensorDict({"observation": torch.randn(64, spec.observation_size()) * 3}, [64])
-    det = sac_deterministic_actor(spec, sac)
+    det = export_deterministic_actor(spec, sac)
     with torch.no_grad():
         mean = sac(obs.clone())["action"]  # deterministic outside a collector
         exported = det(obs.clone())["action"]
