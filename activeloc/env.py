@@ -335,7 +335,9 @@ class ActiveLocalizationEnv(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         p = self.params
-        action = tensordict.get("action")
+        # The filter is not differentiable (argmax estimates, recycled out= buffers): a heading
+        # from an actor called outside no_grad enters as data, as it would on a robot.
+        action = tensordict.get("action").detach()
         if not torch.isfinite(action).all():
             raise ValueError("action (heading, radians) must be finite; got NaN or inf")
         heading = wrap_angle(action[..., 0])

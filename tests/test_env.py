@@ -417,3 +417,14 @@ def test_authors_conventions_switch():
     td["action"] = torch.full((3, 1), math.pi)
     out = env.step(td)["next"]
     assert (out["robot_position"][:, 0] < 0).all()
+
+
+def test_an_action_that_requires_grad_steps_like_plain_data(tiny_env):
+    # A policy called outside no_grad hands the env a heading with a graph; the 200 x 200
+    # chunked kernels write into recycled buffers with out=, which autograd refuses.
+    env, twin = tiny_env(grid_size=200, batch_size=(1,)), tiny_env(grid_size=200, batch_size=(1,))
+    heading = torch.full((1, 1), 0.3, requires_grad=True)
+    out = env.step(env.reset().set("action", heading * 2))["next"]
+    ref = twin.step(twin.reset().set("action", torch.full((1, 1), 0.6)))["next"]  # same seed
+    assert torch.equal(out["log_belief"], ref["log_belief"])
+    assert not out["robot_position"].requires_grad
