@@ -127,6 +127,7 @@ def test_collector_reuses_buffers_and_matches_a_pool_free_run(tiny_env):
     assert torch.equal(pooled, fresh)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sensor", ["bearing", "range"])
 def test_compiled_env_matches_eager(sensor):
     def roll(compiled):
@@ -153,6 +154,7 @@ def test_compiled_env_matches_eager(sensor):
     assert (gap > 1e-5).float().mean() < 0.05
 
 
+@pytest.mark.slow
 def test_evaluate_compile_flag_gives_the_eager_numbers():
     import json
     import subprocess
@@ -178,6 +180,7 @@ def test_evaluate_compile_flag_gives_the_eager_numbers():
     assert c["error_curve"] == pytest.approx(e["error_curve"], abs=1e-4)
 
 
+@pytest.mark.slow
 def test_recipe_env_compile_reaches_the_train_and_eval_envs():
     from omegaconf import OmegaConf
 

@@ -58,7 +58,7 @@ def assert_estimates_consistent(est, env_belief, ref_belief):
     """est (m, 2) picked by the env is the reference argmax of the env's own belief, and a cell
     the float64 reference also rates maximal up to the tolerance (near-ties may flip)."""
     m = est.shape[0]
-    cell = L / G
+    cell = L / env_belief.shape[-1]  # the grid of the belief given, not only this module's G
     np.testing.assert_allclose(est, R.estimate_argmax(env_belief, L), atol=1e-5)
     ref_est = R.estimate_argmax(ref_belief, L)
     for i in range(m):

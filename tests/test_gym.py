@@ -248,6 +248,7 @@ def test_bad_input_gives_clear_errors():
         envs.reset(options={"seed": 0})
 
 
+@pytest.mark.slow
 def test_stable_baselines3_td3_trains_on_the_vector_observation():
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env as sb3_check_env

@@ -17,6 +17,8 @@ from activeloc import training as T
 from activeloc.checkpoint import load_checkpoint
 from activeloc.models import make_actor, make_ppo_actor, make_value
 
+pytestmark = pytest.mark.slow  # recipes end to end
+
 # A 16 x 16 grid, 4 envs, 16 px images, 160 frames in 4 batches of 40 (4 envs x 10 steps), each
 # used for 2 epochs of 2 minibatches: 16 PPO updates, a few seconds.
 PPO_TINY = (

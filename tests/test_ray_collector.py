@@ -17,6 +17,8 @@ from activeloc import training as T
 from activeloc.checkpoint import load_checkpoint
 from activeloc.models import make_actor
 
+pytestmark = pytest.mark.slow  # recipes end to end
+
 ray = pytest.importorskip("ray")
 
 RAY = ["collector.kind=ray", "collector.num_workers=2"]

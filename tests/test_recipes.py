@@ -77,6 +77,7 @@ def run(args, cwd, env_extra=None):
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )
+@pytest.mark.slow
 def test_recipe_end_to_end_then_the_evaluation_cli(tmp_path, script, cfg_name, extra):
     run_dir = tmp_path / "run"
     env_extra = {"WANDB_MODE": "", "WANDB_API_KEY": ""}
@@ -137,6 +138,7 @@ def restore_into_fresh_objects(state):
     return progress, loss, optim["critic"], exploration, env, actor
 
 
+@pytest.mark.slow
 def test_resume_restores_identical_state_and_continues_to_the_new_total(tmp_path):
     train = recipe("td3_multimodal").train
     first = train(config("config_multimodal", [f"run_dir={tmp_path}"]))
@@ -200,6 +202,7 @@ def test_config_rejects_bad_values_with_the_field_name(override, message):
         T.validate_config(config("config_image", [override]), obs="image")
 
 
+@pytest.mark.slow
 def test_default_configs_are_valid_and_the_cli_reports_bad_values(tmp_path):
     for name, obs in [
         ("config_image", "image"),

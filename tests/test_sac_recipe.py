@@ -16,6 +16,8 @@ from activeloc.checkpoint import load_actor, load_checkpoint
 from activeloc.models import export_deterministic_actor, make_actor, make_sac_actor
 from activeloc.transforms import make_env
 
+pytestmark = pytest.mark.slow  # recipes end to end
+
 
 def test_sac_recipe_end_to_end_the_cli_and_resume(tmp_path):
     run_dir = tmp_path / "run"
