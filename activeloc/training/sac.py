@@ -12,6 +12,7 @@ from omegaconf import DictConfig
 from torchrl.objectives import SACLoss, SoftUpdate
 
 from activeloc.models import ModelSpec, tanh_spec
+from activeloc.training import td3
 from activeloc.training.config import check, validate_off_policy
 
 __all__ = ["validate", "make_loss", "make_optimizers"]
@@ -48,12 +49,8 @@ def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[SACLoss,
 
 
 def make_optimizers(cfg: DictConfig, loss: SACLoss) -> dict[str, torch.optim.Optimizer]:
-    """``{"actor", "critic", "alpha"}``: Adam over the actor, the twin critics and ``log_alpha``."""
-    o = cfg.optim
-    actor_params = list(loss.actor_network_params.flatten_keys().values())
-    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
-    return {
-        "actor": torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
-        "critic": torch.optim.Adam(critic_params, lr=o.lr_critic, weight_decay=o.weight_decay),
-        "alpha": torch.optim.Adam([loss.log_alpha], lr=o.lr_alpha),
-    }
+    """``{"actor", "critic", "alpha"}``: TD3's two Adams (the loss has the same actor and
+    twin-critic parameter groups) plus one over ``log_alpha``."""
+    optimizers = td3.make_optimizers(cfg, loss)
+    optimizers["alpha"] = torch.optim.Adam([loss.log_alpha], lr=cfg.optim.lr_alpha)
+    return optimizers
