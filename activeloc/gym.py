@@ -30,6 +30,11 @@ Registered ids (at ``import activeloc.gym``): ``activeloc/Bearing-v0``, ``active
     envs = gymnasium.make_vec("activeloc/Bearing-v0", num_envs=64, grid_size=32)
 
 ``"activeloc.gym:activeloc/Bearing-v0"`` does the import from inside ``gymnasium.make``.
+A keyword that is neither one of the adapter's nor one of the env's (:data:`ENV_KEYWORDS`)
+raises Python's own ``TypeError: ... got an unexpected keyword argument 'name'``; TorchRL's
+``GymEnv`` relies on that wording to drop the ``frameskip`` it passes, so
+``torchrl.envs.GymEnv("activeloc/Bearing-v0", num_targets=2)`` works (its ``frame_skip``
+then repeats each action in the wrapper).
 
 **Seeding.** ``reset(seed=s)`` re-seeds the env's torch generator exactly like
 ``ActiveLocalizationEnv(seed=s)``; ``reset()`` continues from it. The batch shares one generator,
@@ -43,6 +48,7 @@ reward 0 and both flags False.
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import gymnasium
@@ -54,10 +60,17 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDictBase
 from torchrl.data import Bounded
 
+from activeloc.env import ActiveLocalizationEnv
 from activeloc.render import render_frame
 from activeloc.transforms import make_env
 
-__all__ = ["ActiveLocalizationGymEnv", "ActiveLocalizationVectorEnv", "OBS_VARIANTS", "ENV_IDS"]
+__all__ = [
+    "ActiveLocalizationGymEnv",
+    "ActiveLocalizationVectorEnv",
+    "OBS_VARIANTS",
+    "ENV_IDS",
+    "ENV_KEYWORDS",
+]
 
 # obs variant -> (make_env kind, {observation key of the Gymnasium env: tensordict key})
 OBS_VARIANTS = {
@@ -73,6 +86,35 @@ ENV_IDS = {
     "activeloc/RangeImage-v0": {"sensor": "range", "obs": "image"},
 }
 _METADATA = {"render_modes": ["rgb_array"], "render_fps": 4}
+# What **env_kwargs may hold: the env's own keywords and the EnvParams fields, in that order
+# (batch_size is the vector env's num_envs, never a keyword of either adapter).
+ENV_KEYWORDS = tuple(
+    name
+    for name in dict.fromkeys(
+        [
+            *inspect.signature(ActiveLocalizationEnv.__init__).parameters,
+            *ActiveLocalizationEnv._param_names,
+        ]
+    )
+    if name not in ("self", "kwargs", "batch_size")
+)
+
+
+def _check_env_keywords(owner: str, env_kwargs: dict, batch_size_hint: str) -> None:
+    """Reject a keyword the env does not take with Python's own wording for it.
+
+    Wrappers recognize that wording: TorchRL's ``GymEnv`` passes ``frameskip`` to every env it
+    makes and drops it (stepping ``frame_skip`` times itself) only when the constructor raises
+    ``TypeError("... got an unexpected keyword argument 'frameskip'")``.
+    """
+    for name in env_kwargs:
+        if name == "batch_size":
+            raise TypeError(batch_size_hint)
+        if name not in ENV_KEYWORDS:
+            raise TypeError(
+                f"{owner}.__init__() got an unexpected keyword argument {name!r}; the env takes "
+                f"{list(ENV_KEYWORDS)}"
+            )
 
 
 def _box(spec, batch_dims: int) -> spaces.Box:
@@ -99,19 +141,11 @@ class _Core:
     next ``step``); all shapes carry the env's batch dims ``(*B,)``: ``()`` or ``(n,)``.
     """
 
-    def __init__(self, obs, batch_size, image_size, image_dtype, normalize, bearing_encoding, kw):
+    def __init__(self, obs, batch_size, obs_options: dict, env_kwargs: dict):
         if obs not in OBS_VARIANTS:
             raise ValueError(f"obs must be one of {list(OBS_VARIANTS)}, got {obs!r}")
         kind, keys = OBS_VARIANTS[obs]
-        self.env = make_env(
-            kind,
-            image_size,
-            image_dtype=image_dtype,
-            normalize=normalize,
-            bearing_encoding=bearing_encoding,
-            batch_size=batch_size,
-            **kw,
-        )
+        self.env = make_env(kind, **obs_options, batch_size=batch_size, **env_kwargs)
         self.params = self.env.base_env.params
         self.batch_size = torch.Size(batch_size)
         self.keys = keys if keys is not None else _SINGLE_KEY[obs]
@@ -213,7 +247,8 @@ class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
         obs: ``"observation"``, ``"image"`` or ``"dict"`` (see the module docstring).
         render_mode: ``None`` or ``"rgb_array"`` (a Figure-2 panel from
             :func:`activeloc.render.render_frame`, ``render_size`` pixels square, truth shown).
-        image_size, image_dtype: of the belief image (``"uint8"`` default, or ``"float32"``).
+        image_size, image_dtype, antialias: of the belief image (``image_dtype``: ``"uint8"``
+            default, or ``"float32"``; see :class:`~activeloc.transforms.BeliefImage`).
         normalize, bearing_encoding: of the observation vector.
         **env_kwargs: :class:`~activeloc.env.ActiveLocalizationEnv` keywords (``num_targets``,
             ``sensor``, ``grid_size``, ``max_steps``, ``terminate_error``, ``device``, ...).
@@ -228,18 +263,27 @@ class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
         render_mode: str | None = None,
         image_size=64,
         image_dtype="uint8",
+        antialias: bool = True,
         normalize: bool = True,
         bearing_encoding: str = "cossin",
         render_size: int = 400,
         **env_kwargs,
     ):
-        if "batch_size" in env_kwargs:
-            raise TypeError("batch_size is not a keyword of the single env; use the vector env")
+        _check_env_keywords(
+            type(self).__name__,
+            env_kwargs,
+            "batch_size is not a keyword of the single env; use the vector env",
+        )
         self.render_mode = _check_render_mode(render_mode)
         self.render_size = render_size
-        self._core = _Core(
-            obs, (), image_size, image_dtype, normalize, bearing_encoding, env_kwargs
+        options = dict(
+            image_size=image_size,
+            image_dtype=image_dtype,
+            antialias=antialias,
+            normalize=normalize,
+            bearing_encoding=bearing_encoding,
         )
+        self._core = _Core(obs, (), options, env_kwargs)
         self.observation_space = self._core.observation_space
         self.action_space = self._core.action_space
 
@@ -292,6 +336,7 @@ class ActiveLocalizationVectorEnv(_CoreAccess, VectorEnv):
         render_mode: str | None = None,
         image_size=64,
         image_dtype="uint8",
+        antialias: bool = True,
         normalize: bool = True,
         bearing_encoding: str = "cossin",
         render_size: int = 400,
@@ -299,14 +344,20 @@ class ActiveLocalizationVectorEnv(_CoreAccess, VectorEnv):
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if "batch_size" in env_kwargs:
-            raise TypeError("batch_size is set by num_envs; do not pass it")
+        _check_env_keywords(
+            type(self).__name__, env_kwargs, "batch_size is set by num_envs; do not pass it"
+        )
         self.num_envs = num_envs
         self.render_mode = _check_render_mode(render_mode)
         self.render_size = render_size
-        self._core = _Core(
-            obs, (num_envs,), image_size, image_dtype, normalize, bearing_encoding, env_kwargs
+        options = dict(
+            image_size=image_size,
+            image_dtype=image_dtype,
+            antialias=antialias,
+            normalize=normalize,
+            bearing_encoding=bearing_encoding,
         )
+        self._core = _Core(obs, (num_envs,), options, env_kwargs)
         self.single_observation_space = self._core.observation_space
         self.single_action_space = self._core.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)

@@ -1,4 +1,5 @@
-"""The Gymnasium adapter: API checks, equality with the TorchRL env, autoreset, seeding, SB3."""
+"""The Gymnasium adapter: API checks, equality with the TorchRL env, autoreset, seeding, SB3,
+and TorchRL's own ``GymEnv`` on the registered ids."""
 
 import warnings
 
@@ -8,7 +9,8 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
-from torchrl.envs.utils import step_mdp
+from torchrl.envs import GymEnv
+from torchrl.envs.utils import check_env_specs, step_mdp
 
 import activeloc.gym as agym
 from activeloc import make_env
@@ -73,6 +75,63 @@ def test_make_passes_keywords_through():
     env = gymnasium.make("activeloc.gym:activeloc/RangeImage-v0", num_targets=3, grid_size=16)
     assert env.unwrapped.params.sensor == "range" and env.unwrapped.params.num_targets == 3
     assert env.observation_space.shape == (1, 64, 64)
+
+
+def _steps(env, key, actions):
+    """Observations (T + 1, ...) and rewards (T,) of a TorchRL ``env`` under ``actions``."""
+    td = env.reset()
+    obs, rewards = [td[key].clone()], []
+    for a in actions:
+        td = env.step(td.set("action", torch.as_tensor(a)))
+        obs.append(td["next", key].clone())
+        rewards.append(td["next", "reward"].clone())
+        td = step_mdp(td)
+    return torch.stack(obs), torch.stack(rewards)
+
+
+@pytest.mark.parametrize("env_id", list(agym.ENV_IDS))
+def test_torchrl_gymenv_round_trip_for_every_registered_id(env_id):
+    # Our TorchRL env -> the Gymnasium adapter -> TorchRL's GymEnv: the specs check out and the
+    # trajectory is the one of the TorchRL env it started from (same seed, same headings).
+    kw = {"num_targets": 2, "grid_size": 32, "sensor": agym.ENV_IDS[env_id]["sensor"]}
+    obs = agym.ENV_IDS[env_id]["obs"]
+    if obs == "image":
+        kw["image_size"] = 16
+    check_env_specs(GymEnv(env_id, **kw), seed=0)  # GymEnv passes frameskip: refused, dropped
+    env = GymEnv(env_id, seed=4, **kw)  # seed= reaches the constructor; set_seed would reset
+    key = "observation" if obs == "observation" else "belief_image"
+    ref_env = _torchrl_env(obs, seed=4, **kw)
+    assert env.observation_spec["observation"].dtype == ref_env.observation_spec[key].dtype
+    actions = np.linspace(-3.0, 3.0, 4, dtype=np.float32).reshape(4, 1)
+    got_obs, got_rewards = _steps(env, "observation", actions)
+    ref_obs, ref_rewards = _steps(ref_env, key, actions)
+    torch.testing.assert_close(got_obs, ref_obs, rtol=0, atol=0)
+    torch.testing.assert_close(got_rewards, ref_rewards, rtol=0, atol=0)
+
+
+def test_unknown_keywords_are_refused_with_pythons_wording():
+    # TorchRL's GymEnv drops its frameskip only on this exact wording.
+    for make in (agym.ActiveLocalizationGymEnv, agym.ActiveLocalizationVectorEnv):
+        with pytest.raises(TypeError, match="unexpected keyword argument 'frameskip'"):
+            make(frameskip=1, **SMALL)
+    with pytest.raises(TypeError, match=r"unexpected keyword argument 'num_target'.*num_targets"):
+        gymnasium.make("activeloc/Bearing-v0", num_target=2)
+    with pytest.raises(TypeError, match="use the vector env"):
+        agym.ActiveLocalizationGymEnv(batch_size=(2,), **SMALL)
+    with pytest.raises(TypeError, match="set by num_envs"):
+        agym.ActiveLocalizationVectorEnv(2, batch_size=(2,), **SMALL)
+    # Refused, frameskip is TorchRL's to apply: one GymEnv step is two env steps.
+    env = GymEnv("activeloc/Bearing-v0", frame_skip=2, seed=1, **SMALL)
+    assert env.wrapper_frame_skip == 2
+    td = env.step(env.reset().set("action", torch.tensor([0.3])))
+    ref = _torchrl_env("observation", seed=1, **SMALL)
+    ref_obs, _ = _steps(ref, "observation", np.full((2, 1), 0.3, np.float32))
+    torch.testing.assert_close(td["next", "observation"], ref_obs[2], rtol=0, atol=0)
+    # The env's own keywords all pass (here: the observation ones and a few EnvParams fields).
+    env = agym.ActiveLocalizationGymEnv(
+        "image", antialias=False, seed=0, max_steps=7, predict=True, device="cpu", **SMALL
+    )
+    assert env.params.max_steps == 7 and env.params.predict
 
 
 @pytest.mark.parametrize("obs", ["observation", "image"])
