@@ -62,6 +62,7 @@ GOAL_RATE, GOAL_BATCH = 1_000_000, 4096
 # in the third batch, so two batches only collect; the medians leave out the first batch of each
 # kind, so a run needs at least five.
 TD3_FRAMES_PER_BATCH, TD3_LEARNING_STARTS = 320, 960
+TD3_UTD = 1.0  # the paper config's one update per frame, pinned: updates/s depend on it
 TD3_MIN_FRAMES = TD3_LEARNING_STARTS + 2 * TD3_FRAMES_PER_BATCH
 SENSOR, TARGETS, GRID = "bearing", 4, 200
 REWARDS, IMPLS = ("error", "belief"), ("eager", "compiled")
@@ -376,6 +377,7 @@ def run_td3_image(args, log: Log) -> dict:
         f"collector.frames_per_batch={fpb}",
         f"collector.init_random_frames={learn}",
         f"optim.learning_starts={learn}",
+        f"optim.utd_ratio={TD3_UTD}",
         f"replay_buffer.size={frames}",
         f"eval.every_frames={10 * frames}",
         "eval.episodes=1",
@@ -411,7 +413,7 @@ def run_td3_image(args, log: Log) -> dict:
         wall = time.perf_counter() - start
         log.block("td3_image.py", text)
         result = {"config": config, "returncode": returncode, "wall_s": round(wall, 1)}
-        result.update(td3_rates(run_dir, fpb, learn, utd=1.0))  # the paper config's utd_ratio
+        result.update(td3_rates(run_dir, fpb, learn, utd=TD3_UTD))
         ckpt = run_dir / "checkpoints" / "last.pt"
         if ckpt.is_file():
             from activeloc.checkpoint import load_checkpoint
