@@ -338,7 +338,12 @@ class ActiveLocalizationEnv(EnvBase):
         # The filter is not differentiable (argmax estimates, recycled out= buffers): a heading
         # from an actor called outside no_grad enters as data, as it would on a robot.
         action = tensordict.get("action").detach()
-        if not torch.isfinite(action).all():
+        finite = torch.isfinite(action).all()
+        if action.device.type == "cuda":
+            # Checked on the device: a Python `if` would copy the flag to the host and wait for
+            # the GPU every step. A bad heading still stops the run, at the next synchronization.
+            torch._assert_async(finite, "action (heading, radians) must be finite; got NaN or inf")
+        elif not finite:
             raise ValueError("action (heading, radians) must be finite; got NaN or inf")
         heading = wrap_angle(action[..., 0])
         robot = move_robot(
