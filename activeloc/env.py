@@ -33,13 +33,23 @@ from activeloc.dynamics import (
 from activeloc.rewards import REWARDS, RewardInputs, make_reward
 from activeloc.sensors import SENSORS, make_sensor, wrap_angle
 
-__all__ = ["EnvParams", "ActiveLocalizationEnv", "belief_nbytes", "AUTHORS_CONVENTIONS"]
+__all__ = [
+    "EnvParams",
+    "ActiveLocalizationEnv",
+    "belief_nbytes",
+    "AUTHORS_CONVENTIONS",
+    "AUTHORS_MOVING_CONVENTIONS",
+]
 
 ESTIMATORS = ("argmax", "mean", "corner")
+ERROR_REFERENCES = ("current", "initial")
 # The authors' code differs from the design in three places; these keywords reproduce it so the
-# paper's rows can be compared like for like (their per-step target std 0.25 is not included:
-# we follow the paper's covariance 0.1 I).
+# paper's rows can be compared like for like.
 AUTHORS_CONVENTIONS = {"estimator": "corner", "measure_at_reset": False, "clamp_robot": False}
+# With moving targets, two more: their Brownian step has std 0.1 (util/brownian.py's default
+# delta, which reproduces the paper's Table II; the released env passes 0.25, likely changed
+# later), and their eval.py measures every error against the positions read at reset.
+AUTHORS_MOVING_CONVENTIONS = {"target_motion_variance": 0.01, "error_reference": "initial"}
 # Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
 # temporaries; used to refuse grids that cannot fit before anything is allocated.
 _WORKING_COPIES = 3
@@ -66,6 +76,10 @@ class EnvParams:
     measure_at_reset: bool = True  # the authors' code does not use the measurement at reset
     clamp_robot: bool = True  # the authors' code lets the robot leave the area
     terminate_error: float | None = None  # end early when the mean error < this (authors: 0.2)
+    # What localization_error (and so the error reward) compares the estimate with: the targets'
+    # "current" positions, or their "initial" ones at reset (the authors' eval.py). Equal for
+    # static targets.
+    error_reference: str = "current"
 
     def __post_init__(self):
         def fail(name, allowed):
@@ -104,6 +118,7 @@ class EnvParams:
             "target_init": TARGET_INITS,
             "start_init": START_INITS,
             "estimator": ESTIMATORS,
+            "error_reference": ERROR_REFERENCES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -153,12 +168,16 @@ class ActiveLocalizationEnv(EnvBase):
     ``target_estimate``     (*B, m, 2)          q_hat (argmax cell centre by default)
     ``log_belief``          (*B, m, G, G)       max-normalized log histograms, <= 0, row=y col=x
     ``target_position``     (*B, m, 2)          the truth (privileged: rewards, metrics, oracles)
-    ``localization_error``  (*B, m)             ||q_hat_i - q_i||
+    ``localization_error``  (*B, m)             ||q_hat_i - q_i||, q_i now (default) or at reset
+                                                (``error_reference="initial"``)
     ``episode_step``        (*B, 1)             steps since reset (int64)
     ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image
     ``done`` etc.           (*B, 1)             ``truncated`` after ``max_steps``; ``terminated``
                                                 when the mean error < ``terminate_error``
     ======================  ==================  ==============================================
+
+    With ``error_reference="initial"`` the state also carries ``initial_target_position``
+    (*B, m, 2), the targets at reset.
 
     Example::
 
@@ -268,6 +287,11 @@ class ActiveLocalizationEnv(EnvBase):
             shape=b,
             device=dev,
         )
+        if p.error_reference == "initial":
+            # State carried through every step, so a partial reset renews it for the reset envs.
+            self.observation_spec["initial_target_position"] = Bounded(
+                0.0, L, shape=(*b, m, 2), device=dev
+            )
         self.action_spec = Bounded(-math.pi, math.pi, shape=(*b, 1), device=dev)
         self.reward_spec = Unbounded(shape=(*b, 1), device=dev)
         self.done_spec = Composite(
@@ -316,7 +340,7 @@ class ActiveLocalizationEnv(EnvBase):
         else:
             est = B.estimate(log_belief, p.area_size, p.estimator)
         false = torch.zeros((*b, 1), dtype=torch.bool, device=self.device)
-        return TensorDict(
+        out = TensorDict(
             {
                 "robot_position": robot,
                 "measurement": z,
@@ -332,6 +356,9 @@ class ActiveLocalizationEnv(EnvBase):
             batch_size=b,
             device=self.device,
         )
+        if p.error_reference == "initial":
+            out["initial_target_position"] = targets.clone()
+        return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         p = self.params
@@ -353,7 +380,11 @@ class ActiveLocalizationEnv(EnvBase):
         log_belief, est, img_mean = self._observe(
             log_belief, robot, targets, z, self.reward_fn.needs_image_mean
         )
-        error = (est - targets).norm(dim=-1)
+        if p.error_reference == "initial":
+            initial = tensordict.get("initial_target_position")
+            error = (est - initial).norm(dim=-1)
+        else:
+            error = (est - targets).norm(dim=-1)
         reward = self.reward_fn(RewardInputs(error, log_belief, img_mean)).unsqueeze(-1)
         t = tensordict.get("episode_step") + 1
         truncated = t >= p.max_steps
@@ -361,7 +392,7 @@ class ActiveLocalizationEnv(EnvBase):
             terminated = error.mean(-1, keepdim=True) < p.terminate_error
         else:
             terminated = torch.zeros_like(truncated)
-        return TensorDict(
+        out = TensorDict(
             {
                 "robot_position": robot,
                 "measurement": z,
@@ -378,6 +409,9 @@ class ActiveLocalizationEnv(EnvBase):
             batch_size=tensordict.batch_size,
             device=self.device,
         )
+        if p.error_reference == "initial":
+            out["initial_target_position"] = initial
+        return out
 
 
 def _own_code(fn):

@@ -4,6 +4,8 @@
         --episodes 100 --seed 0 --json
     python -m activeloc.evaluate --compare random,offline-fisher,greedy-local \\
         --sensor bearing,range --num-targets 2,4,8 --episodes 100 --markdown table.md
+    python -m activeloc.evaluate --policy offline-fisher --target-motion brownian \\
+        --env target_motion_variance=0.01 --env noise_std=0.3 --json
 
 All episodes of one setting run as one batch of envs. Only small per-step quantities (errors,
 robot and target positions) are kept, never the beliefs, so 100 episodes at 200 x 200 cost one
@@ -18,15 +20,24 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import torch
 from torchrl.envs.utils import step_mdp
 
-from activeloc.env import AUTHORS_CONVENTIONS, ActiveLocalizationEnv
+from activeloc.env import (
+    AUTHORS_CONVENTIONS,
+    AUTHORS_MOVING_CONVENTIONS,
+    ActiveLocalizationEnv,
+    EnvParams,
+)
 
 __all__ = [
     "EpisodeStats",
+    "EvalConfig",
+    "make_eval_env",
+    "eval_params",
+    "parse_env_options",
     "run_episodes",
     "summarize",
     "evaluate",
@@ -51,6 +62,8 @@ class EpisodeStats:
     noise_std: float
     sensor: str
     measured_at_reset: bool = True
+    estimates: torch.Tensor | None = None  # (N, T + 1, m, 2): the estimates the errors came from
+    error_reference: str = "current"  # what ``errors`` were measured against (EnvParams field)
 
 
 def load_policy(name: str, env: ActiveLocalizationEnv, checkpoint: str | None = None, seed=0):
@@ -88,10 +101,11 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         raise ValueError(f"run_episodes needs a 1-D env batch, got {tuple(env.batch_size)}")
     T = env.params.max_steps
     td = env.reset()
-    errors, robot, targets = (
+    errors, robot, targets, estimates = (
         [td["localization_error"]],
         [td["robot_position"]],
         [td["target_position"]],
+        [td["target_estimate"]],
     )
     decision = 0.0
     for _ in range(T):
@@ -105,6 +119,7 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         errors.append(nxt["localization_error"])
         robot.append(nxt["robot_position"])
         targets.append(nxt["target_position"])
+        estimates.append(nxt["target_estimate"])
         td = step_mdp(td, keep_other=True)
     return EpisodeStats(
         errors=torch.stack(errors, 1).cpu(),
@@ -115,6 +130,8 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         noise_std=env.params.sigma,
         sensor=env.params.sensor,
         measured_at_reset=env.params.measure_at_reset,
+        estimates=torch.stack(estimates, 1).cpu(),
+        error_reference=env.params.error_reference,
     )
 
 
@@ -123,8 +140,26 @@ def _first_below(curve: torch.Tensor, threshold: float) -> int | None:
     return int(below[0]) if below.numel() else None
 
 
+def _final_figures(errors: torch.Tensor) -> dict:
+    """Mean, std, standard error and median of the final per-episode error, and the mean curve."""
+    per_episode = errors.mean(-1)
+    final, n = per_episode[:, -1], per_episode.shape[0]
+    return {
+        "final_error_mean": float(final.mean()),
+        "final_error_std": float(final.std()) if n > 1 else 0.0,
+        "final_error_stderr": float(final.std() / math.sqrt(n)) if n > 1 else 0.0,
+        "final_error_median": float(final.median()),
+        "error_curve": [round(float(x), 5) for x in per_episode.mean(0)],
+    }
+
+
 def summarize(stats: EpisodeStats) -> dict:
-    """Table figures of a batch of episodes (all errors in area units)."""
+    """Table figures of a batch of episodes (all errors in area units).
+
+    The headline figures use the env's own errors (``error_reference``); with the estimates
+    recorded, ``final_error_by_reference`` adds both readings of a moving-target episode, the
+    error against the current positions and against those at reset, from the same run.
+    """
     from activeloc.fisher import crlb_along_path
     from activeloc.sensors import make_sensor
 
@@ -143,8 +178,9 @@ def summarize(stats: EpisodeStats) -> dict:
     batch = stats.errors.shape[0]
     first_each = [_first_below(per_episode[i], THRESHOLD) for i in range(batch)]
     reached = [s for s in first_each if s is not None]
-    return {
+    out = {
         "episodes": n,
+        "error_reference": stats.error_reference,
         "final_error_mean": float(final.mean()),
         "final_error_std": float(final.std()) if n > 1 else 0.0,
         "final_error_stderr": float(final.std() / math.sqrt(n)) if n > 1 else 0.0,
@@ -159,56 +195,96 @@ def summarize(stats: EpisodeStats) -> dict:
         "error_curve_std": [round(float(x), 5) for x in curve_std],
         "crlb_curve": [round(float(x), 5) for x in crlb.mean(-1).mean(0)],
     }
+    if stats.estimates is not None:
+        refs = {"current": stats.targets, "initial": stats.targets[:, :1]}
+        out["final_error_by_reference"] = {
+            name: _final_figures((stats.estimates - ref).norm(dim=-1)) for name, ref in refs.items()
+        }
+    return out
+
+
+CONVENTIONS = ("ours", "authors")
 
 
 @dataclass
 class EvalConfig:
+    """One evaluation setting: the problem (an :class:`~activeloc.env.EnvParams`) and the run.
+
+    ``env`` may be given as a dict of EnvParams keywords; it is validated here, once.
+    ``conventions="authors"`` replaces the fields of ``AUTHORS_CONVENTIONS`` (and, for moving
+    targets, of ``AUTHORS_MOVING_CONVENTIONS``) when the env is built: see :func:`eval_params`.
+
+    Example::
+
+        EvalConfig(policy="offline-fisher", episodes=20, env=EnvParams(num_targets=2, grid_size=64))
+    """
+
     policy: str = "random"
     checkpoint: str | None = None
-    sensor: str = "bearing"
-    num_targets: int = 4
-    target_motion: str = "static"
+    env: EnvParams = field(default_factory=EnvParams)
     episodes: int = 100
     seed: int = 0
-    grid_size: int = 200
-    max_steps: int = 50
     conventions: str = "ours"
-    predict: bool = False
     device: str = "cpu"
     compile: bool = False
-    env_kwargs: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if isinstance(self.env, dict):
+            unknown = set(self.env) - {f.name for f in fields(EnvParams)}
+            if unknown:
+                raise ValueError(
+                    f"env: unknown EnvParams field(s) {sorted(unknown)}; "
+                    f"allowed: {[f.name for f in fields(EnvParams)]}"
+                )
+            self.env = EnvParams(**self.env)
+        if not isinstance(self.env, EnvParams):
+            raise TypeError(f"env must be an EnvParams or a dict of its fields, got {self.env!r}")
+        if isinstance(self.episodes, bool) or not isinstance(self.episodes, int):
+            raise ValueError(f"episodes must be an integer >= 1, got {self.episodes!r}")
+        if self.episodes < 1:
+            raise ValueError(f"episodes must be >= 1, got {self.episodes}")
+        if self.conventions not in CONVENTIONS:
+            raise ValueError(f"conventions must be 'ours' or 'authors', got {self.conventions!r}")
+
+
+def eval_params(cfg: EvalConfig) -> EnvParams:
+    """The env's parameters after the conventions: ``cfg.env`` itself under ``"ours"``.
+
+    ``"authors"`` sets the authors' estimator, reset and clamp conventions and, with moving
+    targets, their per-step std 0.1 and the error against the positions at reset. These win over
+    the same fields of ``cfg.env`` (the CLI refuses ``--env`` values for them with ``authors``).
+    """
+    if cfg.conventions == "ours":
+        return cfg.env
+    over = dict(AUTHORS_CONVENTIONS)
+    if cfg.env.target_motion != "static":
+        over.update(AUTHORS_MOVING_CONVENTIONS)
+    return replace(cfg.env, **over)
 
 
 def make_eval_env(cfg: EvalConfig) -> ActiveLocalizationEnv:
-    if cfg.episodes < 1:
-        raise ValueError(f"episodes must be >= 1, got {cfg.episodes}")
-    if cfg.conventions not in ("ours", "authors"):
-        raise ValueError(f"conventions must be 'ours' or 'authors', got {cfg.conventions!r}")
-    kwargs = dict(cfg.env_kwargs)
-    if cfg.conventions == "authors":
-        kwargs.update(AUTHORS_CONVENTIONS)
+    """A batch of ``cfg.episodes`` envs with the parameters of :func:`eval_params`."""
     return ActiveLocalizationEnv(
-        num_targets=cfg.num_targets,
-        sensor=cfg.sensor,
-        target_motion=cfg.target_motion,
-        grid_size=cfg.grid_size,
-        max_steps=cfg.max_steps,
-        predict=cfg.predict,
+        **asdict(eval_params(cfg)),
         batch_size=(cfg.episodes,),
         device=cfg.device,
         seed=cfg.seed,
         compile=cfg.compile,
-        **kwargs,
     )
 
 
 def evaluate(cfg: EvalConfig) -> dict:
-    """Run ``cfg.episodes`` batched episodes of one policy and return the summary dict."""
+    """Run ``cfg.episodes`` batched episodes of one policy and return the summary dict.
+
+    ``result["config"]`` holds the run's settings and every field of the env's parameters as
+    used (after the conventions).
+    """
     env = make_eval_env(cfg)
     torch.manual_seed(cfg.seed)
     policy = load_policy(cfg.policy, env, cfg.checkpoint, seed=cfg.seed)
     result = summarize(run_episodes(env, policy))
-    result["config"] = {k: v for k, v in asdict(cfg).items() if k != "env_kwargs"}
+    run = {k: v for k, v in asdict(cfg).items() if k != "env"}
+    result["config"] = {**run, **asdict(env.params)}
     return result
 
 
@@ -221,16 +297,22 @@ def compare(
         for name in policies:
             row = {"sensor": sensor, "policy": name}
             for m in num_targets:
-                cfg = EvalConfig(**{**asdict(base), "policy": name, "sensor": sensor})
-                cfg.num_targets = m
-                res = evaluate(cfg)
+                env = replace(base.env, sensor=sensor, num_targets=m)
+                res = evaluate(replace(base, policy=name, env=env))
                 results.append(res)
                 row[m] = res
                 if progress:
+                    initial = res["final_error_by_reference"]["initial"]
+                    moving = res["config"]["target_motion"] != "static"
                     progress(
                         f"{sensor} {name} m={m}: {res['final_error_mean']:.3f} / "
                         f"{res['final_error_std']:.3f} (se {res['final_error_stderr']:.3f}, "
                         f"{res['decision_ms_per_env_step']:.2f} ms / env-step)"
+                        + (
+                            f"; against the initial positions {initial['final_error_mean']:.3f}"
+                            if moving
+                            else ""
+                        )
                     )
             rows.append(row)
     head = "| sensor | policy | " + " | ".join(f"m={m}" for m in num_targets) + " |"
@@ -296,6 +378,69 @@ def _csv(text, cast):
     return [cast(x) for x in text.split(",") if x]
 
 
+# EnvParams fields the CLI sets with their own options; --env refuses them so that one setting
+# has one spelling (and --sensor / --num-targets can be lists with --compare).
+_NAMED = {
+    "sensor": "--sensor",
+    "num_targets": "--num-targets",
+    "target_motion": "--target-motion",
+    "target_motion_variance": "--target-motion-variance",
+    "predict": "--predict",
+    "grid_size": "--grid-size",
+    "max_steps": "--max-steps",
+    "error_reference": "--error-reference",
+}
+
+
+def _parse_value(name: str, kind: str, text: str):
+    """``text`` as the EnvParams field's declared type (``kind``: its annotation)."""
+    low = text.strip().lower()
+    if "None" in kind and low in ("none", "null"):
+        return None
+    base = kind.replace("| None", "").strip()
+    if base == "bool":
+        if low in ("true", "1", "yes", "on"):
+            return True
+        if low in ("false", "0", "no", "off"):
+            return False
+        raise ValueError(f"--env {name}: must be true or false, got {text!r}")
+    try:
+        if base == "int":
+            return int(text)
+        if base == "float":
+            return float(text)
+    except ValueError:
+        nullable = " or none" if "None" in kind else ""
+        article = "an integer" if base == "int" else "a number"
+        raise ValueError(f"--env {name}: must be {article}{nullable}, got {text!r}") from None
+    return text
+
+
+def parse_env_options(items) -> dict:
+    """``["key=value", ...]`` (the ``--env`` options) -> EnvParams keywords, typed and checked.
+
+    Values are read as the field's type (numbers, ``true``/``false``, ``none`` where the field
+    allows it); unknown keys, keys with a named option and repeated keys are refused. The values
+    themselves are validated by :class:`~activeloc.env.EnvParams`.
+    """
+    types = {f.name: str(f.type) for f in fields(EnvParams)}
+    out = {}
+    for item in items or ():
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--env takes KEY=VALUE, got {item!r}")
+        if key not in types:
+            settable = sorted(set(types) - set(_NAMED))
+            raise ValueError(f"--env: unknown env parameter {key!r}; allowed: {settable}")
+        if key in _NAMED:
+            raise ValueError(f"--env {key}: set it with {_NAMED[key]}")
+        if key in out:
+            raise ValueError(f"--env {key} given twice")
+        out[key] = _parse_value(key, types[key], text)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m activeloc.evaluate",
@@ -307,7 +452,23 @@ def main(argv=None) -> int:
     ap.add_argument("--sensor", default="bearing", help="bearing | range (comma list w/ --compare)")
     ap.add_argument("--num-targets", default="4", help="m (comma list with --compare)")
     ap.add_argument("--target-motion", default="static", choices=("static", "brownian"))
+    ap.add_argument(
+        "--target-motion-variance",
+        type=float,
+        default=None,
+        help=f"per-step variance of the Brownian targets (default"
+        f" {EnvParams.target_motion_variance}; the paper's Table II is reproduced by 0.01, a std"
+        " of 0.1)",
+    )
     ap.add_argument("--predict", action="store_true", help="Bayes prediction step (moving targets)")
+    ap.add_argument(
+        "--error-reference",
+        default=None,
+        choices=("current", "initial"),
+        help=f"error against the targets' current positions (default: "
+        f"{EnvParams.error_reference}) or those at reset (the authors'); the JSON has both in"
+        " final_error_by_reference either way",
+    )
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--grid-size", type=int, default=200)
@@ -316,7 +477,16 @@ def main(argv=None) -> int:
         "--conventions",
         default="ours",
         choices=("ours", "authors"),
-        help="'authors': corner estimate, no reset measurement, no clamp",
+        help="'authors': corner estimate, no reset measurement, no clamp; with brownian targets"
+        " also per-step std 0.1 and the error against the positions at reset",
+    )
+    ap.add_argument(
+        "--env",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="any other EnvParams field, e.g. --env noise_std=0.3 --env estimator=mean"
+        " (repeatable; 'none' for an optional field)",
     )
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument(
@@ -341,25 +511,53 @@ def main(argv=None) -> int:
             return 2
         torch.set_num_threads(args.threads)
 
-    base = EvalConfig(
-        policy=args.policy,
-        checkpoint=args.checkpoint,
-        target_motion=args.target_motion,
-        episodes=args.episodes,
-        seed=args.seed,
-        grid_size=args.grid_size,
-        max_steps=args.max_steps,
-        conventions=args.conventions,
-        predict=args.predict,
-        device=args.device,
-        compile=args.compile,
-    )
     try:
         sensors = _csv(args.sensor, str)
         ms = _csv(args.num_targets, int)
+        if not sensors or not ms:
+            raise ValueError("--sensor and --num-targets need at least one value")
+        env_kw = parse_env_options(args.env)
+        named = {
+            k: v
+            for k, v in (
+                ("target_motion_variance", args.target_motion_variance),
+                ("error_reference", args.error_reference),
+            )
+            if v is not None
+        }
+        if args.conventions == "authors":
+            fixed = set(AUTHORS_CONVENTIONS)
+            if args.target_motion != "static":
+                fixed |= set(AUTHORS_MOVING_CONVENTIONS)
+            clash = sorted((set(env_kw) | set(named)) & fixed)
+            if clash:
+                raise ValueError(
+                    f"--conventions authors sets {clash} itself; drop them or use --conventions"
+                    " ours"
+                )
+        env = EnvParams(
+            sensor=sensors[0],
+            num_targets=ms[0],
+            target_motion=args.target_motion,
+            predict=args.predict,
+            grid_size=args.grid_size,
+            max_steps=args.max_steps,
+            **named,
+            **env_kw,
+        )
+        base = EvalConfig(
+            policy=args.policy,
+            checkpoint=args.checkpoint,
+            env=env,
+            episodes=args.episodes,
+            seed=args.seed,
+            conventions=args.conventions,
+            device=args.device,
+            compile=args.compile,
+        )
         if args.compare:
             policies = _csv(args.compare, str)
-            log = (lambda s: print(s, file=sys.stderr)) if not args.json else None
+            log = lambda s: print(s, file=sys.stderr)  # noqa: E731 (stdout may carry the JSON)
             results, table = compare(policies, sensors, ms, base, progress=log)
             if args.markdown:
                 with open(args.markdown, "w") as f:
@@ -370,7 +568,6 @@ def main(argv=None) -> int:
             return 0
         if len(sensors) != 1 or len(ms) != 1:
             raise ValueError("lists of --sensor / --num-targets need --compare")
-        base.sensor, base.num_targets = sensors[0], ms[0]
         res = evaluate(base)
     except (ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -386,6 +583,10 @@ def main(argv=None) -> int:
             f"{c['episodes']} episodes, G={c['grid_size']}, seed {c['seed']}"
         )
         print(_table(res))
+        if c["target_motion"] != "static":
+            by = res["final_error_by_reference"]
+            for name in ("current", "initial"):
+                print(f"{'final error vs ' + name:>30}: {by[name]['final_error_mean']:.4f}")
     return 0
 
 

@@ -743,27 +743,15 @@ def _eval_config(cfg: DictConfig, episodes: int, seed: int, device, policy="td3"
 
     kw = env_kwargs(cfg)
     kw.pop("reward", None)  # the harness scores final errors, whatever the training reward
-    named = {
-        k: kw.pop(k)
-        for k in (
-            "sensor",
-            "num_targets",
-            "target_motion",
-            "grid_size",
-            "max_steps",
-            "predict",
-            "compile",
-        )
-        if k in kw
-    }
+    compile_ = kw.pop("compile", False)
     return EvalConfig(
         policy=policy,
         checkpoint=checkpoint,
+        env=kw,  # EnvParams keywords, validated by EvalConfig
         episodes=episodes,
         seed=seed,
         device=str(device),
-        env_kwargs=kw,
-        **named,
+        compile=compile_,
     )
 
 

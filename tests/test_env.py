@@ -7,7 +7,7 @@ import math
 
 import pytest
 import torch
-from torchrl.envs.utils import check_env_specs
+from torchrl.envs.utils import check_env_specs, step_mdp
 
 from activeloc import ActiveLocalizationEnv
 from activeloc import belief as B
@@ -76,6 +76,8 @@ def test_check_env_specs(sensor, motion, reward, batch_size):
         {"start_init": "uniform", "target_init": "uniform", "num_targets": 1},
         {"clamp_robot": False, "measure_at_reset": False},
         {"terminate_error": 1.0, "sensor": "range"},
+        {"target_motion": "brownian", "error_reference": "initial"},
+        {"error_reference": "initial", "sensor": "range"},
     ],
     ids=lambda kw: ",".join(f"{k}={v}" for k, v in kw.items()),
 )
@@ -333,6 +335,7 @@ def test_heading_is_periodic(turns):
         ({"target_init": "moon"}, "target_init.*central"),
         ({"target_motion": "brownian", "target_motion_variance": 0.0}, "target_motion_variance"),
         ({"terminate_error": -1.0}, "terminate_error"),
+        ({"error_reference": "start"}, "error_reference.*current.*initial"),
         ({"batch_size": (10**6,), "grid_size": 200}, "grid_size=200.*GiB"),
     ],
 )
@@ -417,3 +420,49 @@ def test_authors_conventions_switch():
     td["action"] = torch.full((3, 1), math.pi)
     out = env.step(td)["next"]
     assert (out["robot_position"][:, 0] < 0).all()
+
+
+# ---------------------------------------------------------------------------- error reference
+def test_error_against_initial_positions_on_moving_targets():
+    kw = dict(batch_size=(4,), target_motion="brownian", target_motion_variance=0.5)
+    cur, ini = make(**kw), make(**kw, error_reference="initial")
+    tc, ti = cur.reset(), ini.reset()
+    assert "initial_target_position" not in tc.keys()
+    start = ti["target_position"].clone()
+    assert torch.equal(ti["initial_target_position"], start)
+    assert torch.equal(tc["localization_error"], ti["localization_error"])  # equal at reset
+
+    def policy(td):
+        return td.set("action", torch.full((4, 1), 0.3))
+
+    for _ in range(6):
+        tc, ti = cur.step(policy(tc))["next"], ini.step(policy(ti))["next"]
+    # Same seed, same draws: the episodes agree, only the error's reference point differs.
+    assert torch.equal(tc["target_estimate"], ti["target_estimate"])
+    assert torch.equal(ti["initial_target_position"], start)
+    assert not torch.equal(ti["target_position"], start)  # the targets did move
+    est = ti["target_estimate"]
+    assert torch.allclose(ti["localization_error"], (est - start).norm(dim=-1))
+    assert torch.allclose(tc["localization_error"], (est - tc["target_position"]).norm(dim=-1))
+    assert not torch.allclose(tc["localization_error"], ti["localization_error"])
+    assert torch.allclose(ti["reward"][..., 0], -ti["localization_error"].mean(-1))
+
+
+def test_error_reference_changes_nothing_for_static_targets():
+    cur, ini = make((3,)), make((3,), error_reference="initial")
+    headings = [torch.full((3, 1), 1.0)] * 5
+    a = cur.rollout(5, fixed_headings(headings))
+    b = ini.rollout(5, fixed_headings(headings))
+    assert torch.equal(a["next", "localization_error"], b["next", "localization_error"])
+    assert torch.equal(a["next", "reward"], b["next", "reward"])
+
+
+def test_partial_reset_renews_the_initial_positions_of_reset_envs_only():
+    env = make((3,), target_motion="brownian", error_reference="initial")
+    td = env.reset()
+    td = step_mdp(env.step(td.set("action", torch.zeros(3, 1))))
+    before = td["initial_target_position"].clone()
+    td["_reset"] = torch.tensor([[True], [False], [False]])
+    after = env.reset(td)["initial_target_position"]
+    assert torch.equal(after[1:], before[1:])
+    assert not torch.equal(after[0], before[0])

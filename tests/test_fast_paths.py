@@ -188,4 +188,4 @@ def test_recipe_env_compile_reaches_the_train_and_eval_envs():
     )
     assert T.env_kwargs(cfg)["compile"] is True
     ev = T._eval_config(cfg, episodes=2, seed=0, device="cpu")
-    assert ev.compile is True and "compile" not in ev.env_kwargs
+    assert ev.compile is True and (ev.env.num_targets, ev.env.grid_size) == (2, 16)
