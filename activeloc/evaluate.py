@@ -5,11 +5,11 @@
     python -m activeloc.evaluate --compare random,offline-fisher,greedy-local \\
         --sensor bearing,range --num-targets 2,4,8 --episodes 100 --markdown table.md
     python -m activeloc.evaluate --policy offline-fisher --target-motion brownian \\
-        --env target_motion_variance=0.01 --env noise_std=0.3 --json
+        --target-motion-variance 0.01 --env noise_std=0.3 --json
 
 All episodes of one setting run as one batch of envs. Only small per-step quantities (errors,
-robot and target positions) are kept, never the beliefs, so 100 episodes at 200 x 200 cost one
-belief tensor of memory, not one per step.
+estimates, robot and target positions) are kept, never the beliefs, so 100 episodes at
+200 x 200 cost one belief tensor of memory, not one per step.
 """
 
 from __future__ import annotations
