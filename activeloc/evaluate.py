@@ -302,14 +302,15 @@ def compare(
                 results.append(res)
                 row[m] = res
                 if progress:
-                    initial = res["final_error_by_reference"]["initial"]
+                    other = "initial" if res["error_reference"] == "current" else "current"
+                    second = res["final_error_by_reference"][other]
                     moving = res["config"]["target_motion"] != "static"
                     progress(
                         f"{sensor} {name} m={m}: {res['final_error_mean']:.3f} / "
                         f"{res['final_error_std']:.3f} (se {res['final_error_stderr']:.3f}, "
                         f"{res['decision_ms_per_env_step']:.2f} ms / env-step)"
                         + (
-                            f"; against the initial positions {initial['final_error_mean']:.3f}"
+                            f"; against the {other} positions {second['final_error_mean']:.3f}"
                             if moving
                             else ""
                         )

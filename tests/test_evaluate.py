@@ -241,3 +241,11 @@ def test_std_01_oracle_reaches_the_papers_range_level():
     )
     res = ev.evaluate(ev.EvalConfig(policy="offline-fisher", env=env, episodes=16, seed=0))
     assert res["final_error_mean"] == pytest.approx(0.6372, abs=3 * 0.0718)
+
+
+def test_compare_progress_names_the_other_reference_point(capsys):
+    args = [*SMALL, "--compare", "random", "--target-motion", "brownian", "--json"]
+    assert ev.main(args) == 0
+    assert "against the initial positions" in capsys.readouterr().err
+    assert ev.main([*args, "--error-reference", "initial"]) == 0
+    assert "against the current positions" in capsys.readouterr().err
