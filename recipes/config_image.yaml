@@ -82,12 +82,13 @@ checkpoint:
   every_frames: 4_000  # write <run>/checkpoints/last.pt (atomically) every this many frames
 
 logger:
-  backends: [wandb, csv]  # any of wandb, csv
+  backends: [wandb, csv]  # any of wandb, csv, tensorboard, mlflow (the last two: pip extras)
   wandb_mode: offline  # offline (default: no account, no network), online, or disabled
-  project: activeloc  # wandb project
-  exp_name: null  # wandb run name; null: the run folder's name
+  project: activeloc  # wandb project, mlflow experiment
+  exp_name: null  # wandb and mlflow run name; null: the run folder's name
+  mlflow_tracking_uri: null  # null: a local file store <run_dir>/mlruns; else e.g. http://host:5000
   progress_bar: true  # tqdm bar with frames, episode reward and the latest evaluation error
-  episode_figures: true  # save (and log to wandb) a figure of one evaluation episode per eval
+  episode_figures: true  # save (and log as an image) a figure of one evaluation episode per eval
 
 defaults:
   - _self_

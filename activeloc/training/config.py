@@ -27,7 +27,10 @@ __all__ = [
     "ray_settings",
 ]
 
-LOGGER_BACKENDS = ("wandb", "csv")
+LOGGER_BACKENDS = ("wandb", "csv", "tensorboard", "mlflow")
+# Backends outside the core install: name (= the module TorchRL's logger imports = our pip extra
+# in pyproject.toml) -> the lightest PyPI package that provides that module.
+OPTIONAL_BACKENDS = {"tensorboard": "tensorboard", "mlflow": "mlflow-skinny"}
 WANDB_MODES = ("offline", "online", "disabled")
 LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
 COLLECTOR_KINDS = ("single", "multi_sync", "ray")
@@ -119,12 +122,28 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         if name not in PLANNERS:
             raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
     check(cfg, "checkpoint.every_frames", int, 1)
+    _validate_logger(cfg)
+
+
+def _validate_logger(cfg) -> None:
     for name in cfg.logger.backends:
         if name not in LOGGER_BACKENDS:
             raise ConfigError(
                 f"logger.backends entries must be in {list(LOGGER_BACKENDS)}, got {name!r}"
             )
+        if name in OPTIONAL_BACKENDS and importlib.util.find_spec(name) is None:
+            raise ConfigError(
+                f"logger.backends={name} needs the {name} module, which is not installed:"
+                f" pip install -e '.[{name}]' or pip install {OPTIONAL_BACKENDS[name]}"
+            )
     check(cfg, "logger.wandb_mode", choices=WANDB_MODES)
+    # Older configs have no mlflow_tracking_uri: they mean the run folder's local store.
+    uri = OmegaConf.select(cfg, "logger.mlflow_tracking_uri", default=None)
+    if uri is not None and (not isinstance(uri, str) or not uri.strip()):
+        raise ConfigError(
+            "logger.mlflow_tracking_uri must be null (a file store in <run_dir>/mlruns) or a"
+            f" tracking URI such as sqlite:///mlflow.db or http://host:5000, got {uri!r}"
+        )
 
 
 def _validate_collector(cfg, fpb: int, n_envs: int) -> None:

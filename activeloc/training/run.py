@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -75,44 +76,76 @@ def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
 
 
 class RunLogger:
-    """Fans scalars out to TorchRL loggers and keeps a history for checkpoints and plots."""
+    """Fans metrics and episode figures out to TorchRL loggers and keeps a history for
+    checkpoints and plots."""
 
     def __init__(self, loggers: dict, history: dict | None = None):
         self.loggers = loggers  # backend name -> torchrl Logger
         self.history = history if history is not None else {}  # name -> [[step, value], ...]
 
     def log(self, metrics: dict, step: int) -> None:
-        for name, value in metrics.items():
-            value = float(value)
+        values = {name: float(value) for name, value in metrics.items()}
+        for name, value in values.items():
             self.history.setdefault(name, []).append([int(step), value])
-            for logger in self.loggers.values():
-                logger.log_scalar(name, value, step=step)
+        for logger in self.loggers.values():
+            # One call per step: wandb writes one history row, mlflow one batch request.
+            logger.log_metrics(values, step=step)
 
     def log_image(self, name: str, path: Path, step: int) -> None:
-        """Images go to wandb; the PNG file on disk is the CSV backend's copy."""
+        """A PNG to the backends that show images (wandb, tensorboard, mlflow as an artifact
+        under ``name``); the file on disk is the CSV backend's copy."""
         if "wandb" in self.loggers:
             import wandb
 
             self.loggers["wandb"].experiment.log({name: wandb.Image(str(path))}, step=step)
+        if "tensorboard" in self.loggers:
+            import numpy as np
+            from PIL import Image  # matplotlib's own dependency
+
+            with Image.open(path) as png:
+                image = np.asarray(png.convert("RGB"))  # uint8 (H, W, 3)
+            writer = self.loggers["tensorboard"].experiment
+            writer.add_image(name, image, global_step=step, dataformats="HWC")
+        if "mlflow" in self.loggers:
+            import mlflow
+
+            mlflow.log_artifact(str(path), artifact_path=name)
 
     def wandb_id(self) -> str | None:
         w = self.loggers.get("wandb")
         return getattr(w.experiment, "id", None) if w is not None else None
 
     def close(self) -> None:
-        if "wandb" in self.loggers:
-            self.loggers["wandb"].experiment.finish()
+        """Flush and close every backend; safe to call twice."""
+        for name, logger in self.loggers.items():
+            logger.close()  # flush, then wandb's finish or tensorboard's SummaryWriter.close
+            if name == "mlflow":
+                import mlflow
+
+                mlflow.end_run()  # TorchRL's close leaves the mlflow run active
+
+
+# The mlflow run a resumed run continues (TorchRL's MLFlowLogger does not keep it across processes).
+MLFLOW_RUN_FILE = "mlflow_run_id.txt"
 
 
 def make_logger(cfg: DictConfig, run_dir: Path, resume_state: dict | None = None) -> RunLogger:
-    """TorchRL loggers named in ``logger.backends``; wandb offline unless ``wandb_mode=online``."""
+    """TorchRL loggers named in ``logger.backends``, each writing under ``run_dir``.
+
+    csv: ``csv/scalars/``. wandb: ``wandb/``, offline unless ``wandb_mode=online``; a resumed
+    run continues the saved wandb id. tensorboard: ``tensorboard/`` (a resumed run adds an event
+    file there, which TensorBoard shows as the same run). mlflow: experiment ``logger.project``,
+    run named like the run folder, in ``logger.mlflow_tracking_uri`` or by default a local file
+    store ``mlruns/``; a resumed run continues the mlflow run recorded in the run folder.
+    """
     loggers = {}
     name = cfg.logger.exp_name or run_dir.name
-    if "csv" in cfg.logger.backends:
+    backends = cfg.logger.backends
+    if "csv" in backends:
         from torchrl.record.loggers import CSVLogger
 
         loggers["csv"] = CSVLogger(exp_name="csv", log_dir=str(run_dir), video_format="pt")
-    if "wandb" in cfg.logger.backends and cfg.logger.wandb_mode != "disabled":
+    if "wandb" in backends and cfg.logger.wandb_mode != "disabled":
         from torchrl.record.loggers import WandbLogger
 
         mode = cfg.logger.wandb_mode
@@ -130,8 +163,72 @@ def make_logger(cfg: DictConfig, run_dir: Path, resume_state: dict | None = None
             config=OmegaConf.to_container(cfg, resolve=True),
             log_env_packages=False,
         )
+    if "tensorboard" in backends:
+        from torchrl.record.loggers import TensorboardLogger
+
+        tb = TensorboardLogger(exp_name="tensorboard", log_dir=str(run_dir))
+        # Indented: TensorBoard's text tab renders markdown, and this keeps the YAML verbatim.
+        yaml = OmegaConf.to_yaml(cfg, resolve=True)
+        tb.experiment.add_text("config", "\n".join("    " + line for line in yaml.splitlines()))
+        loggers["tensorboard"] = tb
+    if "mlflow" in backends:
+        loggers["mlflow"] = _mlflow_logger(cfg, run_dir, name, resume_state is not None)
     history = (resume_state or {}).get("history")
     return RunLogger(loggers, history=dict(history) if history else None)
+
+
+def _mlflow_logger(cfg: DictConfig, run_dir: Path, name: str, resuming: bool):
+    import mlflow
+    from mlflow.exceptions import MlflowException
+    from torchrl.record.loggers import MLFlowLogger
+
+    uri = OmegaConf.select(cfg, "logger.mlflow_tracking_uri", default=None)
+    if uri is None:
+        uri = (run_dir / "mlruns").resolve().as_uri()
+    if uri.startswith("file:"):
+        # mlflow >= 3.10 refuses its file store unless asked to use it; it is the one store that
+        # needs neither a server nor a database package.
+        os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    id_file = run_dir / MLFLOW_RUN_FILE
+    saved_id = id_file.read_text().strip() if resuming and id_file.exists() else None
+    if saved_id is not None:
+        try:
+            client.get_run(saved_id)
+        except MlflowException:
+            warnings.warn(
+                f"resume: mlflow run {saved_id} is not in {uri}; starting a new mlflow run",
+                stacklevel=2,
+            )
+            saved_id = None
+    if client.get_experiment_by_name(cfg.logger.project) is None:
+        # Created here with mlflow's default artifact location (in a file store: inside the
+        # experiment's folder); TorchRL's logger would put artifacts at the store's root, whose
+        # folders the file store then reads as malformed experiments.
+        try:
+            client.create_experiment(cfg.logger.project)
+        except MlflowException:  # another run sharing the tracking server created it first
+            pass
+    if saved_id is not None:
+        os.environ["MLFLOW_RUN_ID"] = saved_id  # mlflow.start_run continues it, then unsets it
+    logger = MLFlowLogger(exp_name=cfg.logger.project, tracking_uri=uri)
+    if saved_id is None:
+        mlflow.set_tag("mlflow.runName", name)
+        # Params are write-once in mlflow: a continued run keeps those of its first start.
+        mlflow.log_params(_flat(OmegaConf.to_container(cfg, resolve=True)))
+        id_file.write_text(logger.experiment.info.run_id + "\n")
+    return logger
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    """Nested config -> ``{"env.grid_size": 64, ...}``, mlflow's flat params."""
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
 
 
 class Bookkeeper:
