@@ -135,8 +135,9 @@ def make_logger(cfg: DictConfig, run_dir: Path, resume_state: dict | None = None
     csv: ``csv/scalars/``. wandb: ``wandb/``, offline unless ``wandb_mode=online``; a resumed
     run continues the saved wandb id. tensorboard: ``tensorboard/`` (a resumed run adds an event
     file there, which TensorBoard shows as the same run). mlflow: experiment ``logger.project``,
-    run named like the run folder, in ``logger.mlflow_tracking_uri`` or by default a local file
-    store ``mlruns/``; a resumed run continues the mlflow run recorded in the run folder.
+    run named ``logger.exp_name`` or after the run folder, in ``logger.mlflow_tracking_uri`` or
+    by default a local file store ``mlruns/``; a resumed run continues the mlflow run whose id
+    the run folder's ``mlflow_run_id.txt`` records.
     """
     loggers = {}
     name = cfg.logger.exp_name or run_dir.name
