@@ -69,9 +69,9 @@ def check(
 def _algorithms() -> dict:
     """Algorithm name -> its module (each has ``validate(cfg)``); imported here, not at the top,
     because the algorithm modules import this one for :func:`check`."""
-    from activeloc.training import ppo, sac, td3
+    from activeloc.training import distill, ppo, sac, td3
 
-    return {"td3": td3, "sac": sac, "ppo": ppo}
+    return {"td3": td3, "sac": sac, "ppo": ppo, "distill": distill}
 
 
 def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
