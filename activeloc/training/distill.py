@@ -18,7 +18,6 @@ optimizer, the collection policy, the dataset (observations and labels only, nev
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import torch
@@ -28,8 +27,9 @@ from tensordict.nn import TensorDictModuleBase
 from torch import nn
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 
+from activeloc.env import EnvParams
 from activeloc.models import OBS_KINDS, ModelSpec
-from activeloc.training.config import ConfigError, check
+from activeloc.training.config import ConfigError, check, problem_kwargs
 
 __all__ = [
     "EXPERT_KEY",
@@ -64,6 +64,7 @@ def validate(cfg: DictConfig) -> None:
     kwargs = OmegaConf.select(cfg, "dagger.expert_kwargs", default={})
     if not isinstance(kwargs, (dict, DictConfig)):
         raise ConfigError(f"dagger.expert_kwargs must be a mapping, got {kwargs!r}")
+    make_expert(cfg, EnvParams(**problem_kwargs(cfg)))  # bad keywords fail before the run starts
     check(cfg, "dagger.beta_decay", float, 0, 1)
     random_frames = cfg.collector.init_random_frames
     if random_frames:
@@ -245,13 +246,30 @@ def restore_dataset(dataset: TensorDictReplayBuffer, state: dict) -> None:
 
 
 # ------------------------------------------------------------------------ warm starts
+# The ModelSpec fields that shape an actor's weights or the meaning of its inputs, per obs.
+_ACTOR_FIELDS = {
+    "image": (
+        "encoder",
+        "image_size",
+        "image_dtype",
+        "antialias",
+        "latent_dim",
+        "encoder_hidden",
+        "sensor",
+    ),
+    "multimodal": ("sensor", "num_targets", "normalize", "bearing_encoding"),
+}
+
+
 def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     """Load the actor of checkpoint ``path`` (any recipe's, e.g. a distilled one) into ``actor``.
 
-    ``actor`` is a fresh :func:`~activeloc.models.make_actor` network for ``spec``; the saved
-    model spec must equal ``spec`` in every field, except ``num_targets`` for an image actor
-    (the belief image has the same size for any number of targets). Returns the checkpoint's
-    ``{"algorithm", "progress"}`` for the log. Raises
+    ``actor`` is a fresh :func:`~activeloc.models.make_actor` network for ``spec``. The saved
+    model must agree with ``spec`` on the observation, ``hidden``, ``heading_scale``,
+    ``area_size`` and that observation's own fields (image: encoder, image size and type,
+    latent, sensor; multimodal: sensor, ``num_targets``, normalization, bearing encoding); an
+    image actor may change ``num_targets``, as its input has the same size for any number.
+    Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
     """
     from activeloc.checkpoint import CheckpointError, load_checkpoint
@@ -262,11 +280,13 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
         saved = ModelSpec.from_dict(dict(state["model"]))
     except (TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has an invalid model spec: {err}") from err
-    skip = {"num_targets"} if spec.obs == "image" else set()
+    names = ("obs", "hidden", "heading_scale", "area_size")
+    if saved.obs == spec.obs:
+        names += _ACTOR_FIELDS[spec.obs]
     differ = [
-        f"{f.name}: checkpoint {getattr(saved, f.name)!r}, this run {getattr(spec, f.name)!r}"
-        for f in dataclasses.fields(ModelSpec)
-        if f.name not in skip and getattr(saved, f.name) != getattr(spec, f.name)
+        f"{n}: checkpoint {getattr(saved, n)!r}, this run {getattr(spec, n)!r}"
+        for n in names
+        if getattr(saved, n) != getattr(spec, n)
     ]
     if differ:
         raise CheckpointError(
