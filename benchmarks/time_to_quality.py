@@ -227,6 +227,10 @@ def milestones(c: dict, reference) -> dict:
     return out
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed{'s' if n > 1 else ''}"
+
+
 def plot(groups: dict, lines: dict, path: Path, title: str) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -240,7 +244,7 @@ def plot(groups: dict, lines: dict, path: Path, title: str) -> None:
         for label, g in groups.items():
             c = g["curve"]
             (line,) = ax.plot(
-                c[x], c["mean"], marker="o", ms=3, label=f"{label} ({len(g['runs'])} seeds)"
+                c[x], c["mean"], marker="o", ms=3, label=f"{label} ({_seeds(len(g['runs']))})"
             )
             ax.fill_between(c[x], c["min"], c["max"], alpha=0.2, color=line.get_color())
         for i, (name, res) in enumerate(lines.items()):
@@ -342,6 +346,8 @@ def main(argv=None) -> int:
                 if args.labels
                 else args.recipe or (f"{runs[0]['algorithm']} {runs[0]['obs']}")
             )
+            if label in groups:  # two curves of the same algorithm: name them by folder
+                label = f"{label} ({Path(dirs[0]).name})"
             groups[label] = {"runs": runs, "curve": curve(runs)}
         every = [r for g in groups.values() for r in g["runs"]]
         check_same_episodes(every)
