@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import subprocess
 import sys
@@ -227,6 +228,11 @@ def milestones(c: dict, reference) -> dict:
     return out
 
 
+def _minor_label(y: float, _) -> str:
+    lead = round(y / 10 ** math.floor(math.log10(y))) if y > 0 else 0
+    return f"{y:g}" if lead in (2, 3, 5) else ""
+
+
 def _seeds(n: int) -> str:
     return f"{n} seed{'s' if n > 1 else ''}"
 
@@ -234,6 +240,7 @@ def _seeds(n: int) -> str:
 def plot(groups: dict, lines: dict, path: Path, title: str) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     fig = Figure(figsize=(11, 4))
     FigureCanvasAgg(fig)
@@ -253,6 +260,9 @@ def plot(groups: dict, lines: dict, path: Path, title: str) -> None:
             )
         ax.set_xlabel(xlabel)
         ax.set_yscale("log")
+        # Plain numbers on the log axis (0.3, not 3 x 10^-1), minor ticks only at 2, 3 and 5.
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        ax.yaxis.set_minor_formatter(FuncFormatter(_minor_label))
         ax.grid(alpha=0.3, which="both")
     axes[0].set_ylabel("mean final error (periodic evaluation)")
     axes[0].legend(fontsize=8)

@@ -39,7 +39,7 @@ model:  # networks (activeloc.models.ModelSpec): the same fields, and so weights
 
 dagger:
   expert: greedy-local  # any planner of activeloc.planners.PLANNERS; oracles (offline-fisher) read the truth
-  expert_kwargs: {}  # keywords of the planner, e.g. {num_headings: 72} or {max_cells: 256}
+  expert_kwargs: {}  # keywords of the planner, e.g. +dagger.expert_kwargs.max_cells=256 on the command line
   beta_decay: 0.5  # iteration i executes the expert's heading with probability 0.5^i (i = 0: the expert's own rollout)
 
 collector:

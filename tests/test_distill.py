@@ -227,7 +227,10 @@ def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
     "override, message",
     [
         ("collector.init_random_frames=40", "collector.init_random_frames must be 0"),
-        ("collector.kind=multi_sync", "collector.kind must be 'single' for distillation"),
+        (
+            "collector.kind=multi_sync +collector.num_workers=1",
+            "collector.kind must be 'single' for distillation",
+        ),
         ("dagger.expert=oracle", "dagger.expert must be one of"),
         ("dagger.beta_decay=1.5", "dagger.beta_decay must be a finite number >= 0 and <= 1"),
         ("optim.lr=0", "optim.lr must be a finite number > 0"),
@@ -236,7 +239,7 @@ def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
 )
 def test_config_errors_name_the_field(override, message):
     with pytest.raises(T.ConfigError, match=message):
-        T.validate_config(config([override]), obs="multimodal", algorithm="distill")
+        T.validate_config(config(override.split()), obs="multimodal", algorithm="distill")
 
 
 def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
@@ -250,7 +253,7 @@ def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
     assert bad.returncode == 2
     assert "model.obs must be one of ['image', 'multimodal'], got 'video'" in bad.stderr
     bad = run(
-        [str(RECIPES / "distill.py"), "dagger.expert_kwargs={max_cells: 0}", f"run_dir={tmp_path}"],
+        [str(RECIPES / "distill.py"), "+dagger.expert_kwargs.max_cells=0", f"run_dir={tmp_path}"],
         tmp_path,
         HERE,
     )
