@@ -93,6 +93,7 @@ def test_the_loss_trains_the_actor_toward_a_heading_at_the_seam():
 
 
 # ------------------------------------------------------------------------ collection and data
+@pytest.mark.slow
 def test_the_collector_acts_with_the_beta_mixture_and_labels_every_state():
     cfg = config(["env.num_envs=8", "collector.frames_per_batch=80", "collector.total_frames=800"])
     spec = T.make_model_spec(cfg)
@@ -157,6 +158,7 @@ def test_dataset_state_round_trips_oldest_first_after_wrapping():
 
 
 # ------------------------------------------------------------------------ the recipe
+@pytest.mark.slow
 @pytest.mark.parametrize("obs", ["multimodal", "image"])
 def test_distill_recipe_end_to_end_then_the_evaluation_cli(tmp_path, obs):
     run_dir = tmp_path / "run"
@@ -186,6 +188,7 @@ def test_distill_recipe_end_to_end_then_the_evaluation_cli(tmp_path, obs):
     )  # the recipe's final evaluation is the CLI's, same seed and settings
 
 
+@pytest.mark.slow
 def test_resume_keeps_the_dataset_optimizer_and_schedule(tmp_path):
     train = recipe("distill").train
     first = train(config([f"run_dir={tmp_path}"]))
@@ -203,6 +206,7 @@ def test_resume_keeps_the_dataset_optimizer_and_schedule(tmp_path):
     assert [v for _, v in after["history"]["train/beta"]] == [0.5**i for i in range(6)]
 
 
+@pytest.mark.slow
 def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
     out = recipe("distill").train(config([f"run_dir={tmp_path}", "eval.final_episodes=0"]))
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
@@ -242,6 +246,7 @@ def test_config_errors_name_the_field(override, message):
         T.validate_config(config(override.split()), obs="multimodal", algorithm="distill")
 
 
+@pytest.mark.slow
 def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
         T.validate_config(compose(config_name="config_distill"), "multimodal", "distill")

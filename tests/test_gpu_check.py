@@ -26,6 +26,7 @@ def gpu_check():
         sys.path.remove(str(ROOT / "benchmarks"))
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(torch.cuda.is_available(), reason="the CPU-only behaviour")
 def test_quick_run_on_a_cpu_skips_every_cuda_part_with_a_reason(gpu_check, tmp_path, capsys):
     out = tmp_path / "out"

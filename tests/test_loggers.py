@@ -48,6 +48,7 @@ def _write_two_sessions(cfg, run_dir):
     return image
 
 
+@pytest.mark.slow
 def test_tensorboard_event_files_hold_the_scalars_the_figure_and_the_config(tmp_path):
     pytest.importorskip("tensorboard")
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -70,6 +71,7 @@ def test_tensorboard_event_files_hold_the_scalars_the_figure_and_the_config(tmp_
     assert "backends:" in text and "grid_size: 16" in text
 
 
+@pytest.mark.slow
 def test_mlflow_file_store_holds_the_metrics_params_and_figure_of_one_continued_run(
     tmp_path, monkeypatch
 ):

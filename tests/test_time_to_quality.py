@@ -46,6 +46,7 @@ def test_training_minutes_add_up_each_batch_frames_over_its_rate():
     assert TTQ.training_minutes(fps, [20]) == [0.0]  # before the first logged batch
 
 
+@pytest.mark.slow
 def test_reading_two_seeds_with_baselines_on_the_same_episodes(two_seeds, tmp_path):
     out = tmp_path / "ttq"
     args = ["--runs", *map(str, two_seeds), "--labels", "td3", "--out", str(out)]
@@ -74,6 +75,7 @@ def test_reading_two_seeds_with_baselines_on_the_same_episodes(two_seeds, tmp_pa
     assert set(group["milestones"]) == {"1.5x", "1.2x"}
 
 
+@pytest.mark.slow
 def test_runs_on_other_episodes_are_refused(two_seeds, tmp_path, capsys):
     other = tmp_path / "other"
     recipe("td3_multimodal").train(
@@ -87,6 +89,7 @@ def test_runs_on_other_episodes_are_refused(two_seeds, tmp_path, capsys):
     assert "evaluate on different episodes (eval.episodes: 2 vs 3)" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_running_a_recipe_on_a_frame_budget(tmp_path):
     out = tmp_path / "ttq"
     args = ["--recipe", "td3_multimodal", "--seeds", "3", "--frames", "80", "--out", str(out)]
@@ -100,6 +103,7 @@ def test_running_a_recipe_on_a_frame_budget(tmp_path):
     assert load_checkpoint(f"{run['run_dir']}/checkpoints/last.pt")["config"]["seed"] == 3
 
 
+@pytest.mark.slow
 def test_a_wall_clock_budget_stops_the_process(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     assert TTQ._wait(proc, 0.005, tmp_path / "log") == "stopped"

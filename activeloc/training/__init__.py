@@ -11,6 +11,8 @@ module                                     holds
 :mod:`~activeloc.training.td3`             TD3: loss, exploration noise, optimizers, its fields
 :mod:`~activeloc.training.sac`             SAC: loss, optimizers, its fields
 :mod:`~activeloc.training.ppo`             PPO: loss with GAE, optimizers, minibatches, fields
+:mod:`~activeloc.training.distill`         DAgger: the expert mixture, periodic heading loss,
+                                           the labelled dataset, warm starts
 =========================================  ===================================================
 
 Each algorithm's update step is written in its recipe (``recipes/*.py``). The names below are
@@ -18,7 +20,7 @@ re-exported here, so a recipe reads ``from activeloc import training as T`` and 
 ``T.make_collector(...)``, ``T.td3.make_loss(...)``.
 """
 
-from activeloc.training import ppo, sac, td3
+from activeloc.training import distill, ppo, sac, td3
 from activeloc.training.collect import (
     make_collector,
     make_replay_buffer,
@@ -49,6 +51,7 @@ __all__ = [
     "td3",
     "sac",
     "ppo",
+    "distill",
     "ConfigError",
     "validate_config",
     "env_kwargs",
