@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import torch
 
@@ -26,6 +27,9 @@ __all__ = [
     "estimate",
     "belief_image",
     "image_mean",
+    "entropy",
+    "statistics",
+    "BeliefStatistics",
     "predict",
     "gaussian_kernel1d",
     "measurement_step",
@@ -130,6 +134,53 @@ def image_mean(log_belief: torch.Tensor) -> torch.Tensor:
     for s in chunks:
         out[s] = _image_mean(lb[s])
     return out.view(batch)
+
+
+def entropy(log_belief: torch.Tensor) -> torch.Tensor:
+    """Entropy (nats) of each normalized histogram: (*B, m, G, G) -> (*B, m).
+
+    The histogram is ``p = exp(l) / Z`` with ``Z = sum exp(l)``, and
+    ``H = log Z - sum_v p(v) l(v)``: no ``log p`` is formed, and cells where ``p`` underflows to
+    0 add 0 (the limit of ``p log p``). 0 for a single cell, ``log G^2`` for the uniform
+    histogram.
+    """
+    flat = log_belief.flatten(-2)
+    log_z = flat.logsumexp(-1)
+    p = (flat - log_z.unsqueeze(-1)).exp()
+    # The filter's log-likelihoods are finite, so p * l is 0 (not NaN) where p underflows.
+    return log_z - (p * flat).sum(-1)
+
+
+class BeliefStatistics(NamedTuple):
+    mean: torch.Tensor  # (*B, m, 2): (x, y), world units
+    std: torch.Tensor  # (*B, m, 2): standard deviations along x and y
+    corr: torch.Tensor  # (*B, m): x-y correlation in [-1, 1], 0 where a std is 0
+    entropy: torch.Tensor  # (*B, m): nats, as :func:`entropy`
+
+
+def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
+    """Posterior mean, standard deviations, correlation and entropy of each normalized histogram.
+
+    Every cell counts at its centre. One ``exp`` pass serves the moments and the entropy.
+    """
+    G = log_belief.shape[-1]
+    coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
+    log_z = log_belief.flatten(-2).logsumexp(-1)  # (*B, m)
+    p = (log_belief - log_z[..., None, None]).exp()
+    px, py = p.sum(-2), p.sum(-1)  # marginals of x (over rows) and of y (over columns)
+    mx, my = (px * coords).sum(-1), (py * coords).sum(-1)
+    dx = coords - mx.unsqueeze(-1)  # (*B, m, G); centred sums: no cancellation in the variances
+    dy = coords - my.unsqueeze(-1)
+    vx, vy = (px * dx * dx).sum(-1), (py * dy * dy).sum(-1)
+    # Row r is y, column c is x: cov = sum_rc dy_r p_rc dx_c.
+    cov = (dy.unsqueeze(-2) @ p @ dx.unsqueeze(-1)).squeeze(-1).squeeze(-1)
+    sx, sy = vx.sqrt(), vy.sqrt()
+    denom = sx * sy
+    corr = torch.where(denom > 0, cov / denom.clamp_min(_TINY), torch.zeros_like(cov))
+    ent = log_z - (p * log_belief).sum((-2, -1))
+    return BeliefStatistics(
+        torch.stack((mx, my), -1), torch.stack((sx, sy), -1), corr.clamp(-1.0, 1.0), ent
+    )
 
 
 def gaussian_kernel1d(std_cells: float, device=None) -> torch.Tensor:

@@ -126,31 +126,41 @@ def load_checkpoint(path, map_location="cpu") -> dict:
 class DeployedActor(TensorDictModuleBase):
     """A trained actor that computes its own observation from the base env's keys.
 
-    Reads ``robot_position``, ``measurement``, ``target_estimate`` and ``log_belief`` (never
-    ``target_position``), applies the observation transform the actor was trained with
-    (:class:`~activeloc.transforms.BeliefImage` or
-    :class:`~activeloc.transforms.MultimodalObservation`), and writes ``action`` (*B, 1). So it
-    runs on a plain :class:`~activeloc.env.ActiveLocalizationEnv`, as planners do.
+    Reads the base env's keys the observation needs (``robot_position``, ``measurement``,
+    ``target_estimate``, ``log_belief``, and ``episode_step`` for the time feature; never
+    ``target_position``), applies the observation transforms the actor was trained with
+    (:class:`~activeloc.transforms.BeliefImage` and, with ``spec.time_feature``,
+    :class:`~activeloc.transforms.TimeLeft`, or
+    :class:`~activeloc.transforms.MultimodalObservation` with the spec's options), and writes
+    ``action`` (*B, 1). So it runs on a plain :class:`~activeloc.env.ActiveLocalizationEnv`, as
+    planners do.
     """
 
     def __init__(self, spec: ModelSpec, actor):
         super().__init__()
-        from activeloc.transforms import BeliefImage, MultimodalObservation
+        from torchrl.envs import Compose
+
+        from activeloc.transforms import BeliefImage, MultimodalObservation, TimeLeft
 
         self.spec = spec
         if spec.obs == "image":
-            self.observe = BeliefImage(
-                spec.image_size, dtype=spec.image_dtype, antialias=spec.antialias
-            )
-            self.in_keys = ["log_belief", "robot_position"]
+            parts = [BeliefImage(spec.image_size, dtype=spec.image_dtype, antialias=spec.antialias)]
+            if spec.time_feature:
+                parts.append(TimeLeft(spec.max_steps))
         else:
-            self.observe = MultimodalObservation(
-                spec.sensor,
-                spec.area_size,
-                normalize=spec.normalize,
-                bearing_encoding=spec.bearing_encoding,
-            )
-            self.in_keys = ["robot_position", "measurement", "target_estimate"]
+            parts = [
+                MultimodalObservation(
+                    spec.sensor,
+                    spec.area_size,
+                    normalize=spec.normalize,
+                    bearing_encoding=spec.bearing_encoding,
+                    belief_stats=spec.belief_stats,
+                    time_feature=spec.time_feature,
+                    max_steps=spec.max_steps,
+                )
+            ]
+        self.observe = Compose(*parts)
+        self.in_keys = list(dict.fromkeys(k for t in parts for k in t.in_keys))
         self.out_keys = ["action"]
         self.actor = actor
 
@@ -183,6 +193,11 @@ def _check_env(spec: ModelSpec, env, path) -> None:
         warnings.warn(
             f"{where} was trained with sensor={spec.sensor!r}; running it with {p.sensor!r}",
             stacklevel=3,
+        )
+    if spec.time_feature and p.max_steps != spec.max_steps:
+        raise CheckpointError(
+            f"{where} reads the remaining episode time of a {spec.max_steps}-step episode; the "
+            f"env has max_steps={p.max_steps}"
         )
 
 

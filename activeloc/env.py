@@ -155,7 +155,8 @@ class ActiveLocalizationEnv(EnvBase):
     ``target_position``     (*B, m, 2)          the truth (privileged: rewards, metrics, oracles)
     ``localization_error``  (*B, m)             ||q_hat_i - q_i||
     ``episode_step``        (*B, 1)             steps since reset (int64)
-    ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image
+    ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image;
+                                                ``info_gain``: entropy decrease (nats)
     ``done`` etc.           (*B, 1)             ``truncated`` after ``max_steps``; ``terminated``
                                                 when the mean error < ``terminate_error``
     ======================  ==================  ==============================================
@@ -354,7 +355,8 @@ class ActiveLocalizationEnv(EnvBase):
             log_belief, robot, targets, z, self.reward_fn.needs_image_mean
         )
         error = (est - targets).norm(dim=-1)
-        reward = self.reward_fn(RewardInputs(error, log_belief, img_mean)).unsqueeze(-1)
+        inputs = RewardInputs(error, log_belief, img_mean, tensordict.get("log_belief"))
+        reward = self.reward_fn(inputs).unsqueeze(-1)
         t = tensordict.get("episode_step") + 1
         truncated = t >= p.max_steps
         if p.terminate_error is not None:

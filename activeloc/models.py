@@ -85,6 +85,9 @@ class ModelSpec:
     num_targets: int = 2  # the multimodal vector's size depends on it; the image does not
     normalize: bool = True  # multimodal: scale positions and measurements (MultimodalObservation)
     bearing_encoding: str = "cossin"  # multimodal: bearings as (cos, sin) or raw angles
+    belief_stats: bool = False  # multimodal: + per-target belief mean, std, corr, entropy (6m)
+    time_feature: bool = False  # + remaining episode time (vector entry, or time_left by p_t)
+    max_steps: int = 50  # the env's episode length: scales the time feature
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -112,18 +115,33 @@ class ModelSpec:
             fail("area_size", "a finite number > 0")
         if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
             fail("heading_scale", "a number in [1, 4]")
+        for name in ("belief_stats", "time_feature"):
+            if not isinstance(getattr(self, name), bool):
+                fail(name, "true or false")
+        if self.belief_stats and self.obs != "multimodal":
+            fail("belief_stats", "false for obs='image' (the image already is the whole belief)")
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
+            fail("max_steps", "an integer >= 1")
+        if self.max_steps < 1:
+            fail("max_steps", "an integer >= 1")
 
     @property
     def obs_keys(self) -> list[str]:
         """The tensordict keys the actor reads (the critic reads these plus ``action``)."""
-        return ["belief_image", "robot_position"] if self.obs == "image" else ["observation"]
+        if self.obs == "multimodal":
+            return ["observation"]
+        return ["belief_image", "robot_position", *(["time_left"] if self.time_feature else [])]
 
     def observation_size(self) -> int:
-        """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings."""
+        """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings, plus
+        6m with ``belief_stats`` and 1 with ``time_feature``
+        (:class:`~activeloc.transforms.MultimodalObservation`)."""
         # A periodic measurement (an angle) is fed as (cos, sin) with the cossin encoding.
         periodic = make_sensor(self.sensor).periodic
         per_target = 4 if (periodic and self.bearing_encoding == "cossin") else 3
-        return 2 + per_target * self.num_targets
+        if self.belief_stats:
+            per_target += 6
+        return 2 + per_target * self.num_targets + int(self.time_feature)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -212,7 +230,11 @@ class ResNet34Trunk(nn.Module):
 
 
 class ImageStateEncoder(nn.Module):
-    """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t)."""
+    """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t).
+
+    With ``spec.time_feature`` a third input, ``time_left`` (*B, 1), sits next to the position:
+    (*B, 3 + c).
+    """
 
     def __init__(self, spec: ModelSpec):
         super().__init__()
@@ -230,12 +252,12 @@ class ImageStateEncoder(nn.Module):
             nn.Tanh(),
         )
         self.area_size = spec.area_size
-        self.out_features = 2 + spec.latent_dim
+        self.out_features = 2 + int(spec.time_feature) + spec.latent_dim
 
-    def forward(self, image: torch.Tensor, position: torch.Tensor) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, position: torch.Tensor, *time_left) -> torch.Tensor:
         x, lead = _flat_images(image)
         latent = self.fc(self.trunk(x)).reshape(*lead, -1)  # (*B, c)
-        return torch.cat((position / self.area_size, latent), -1)
+        return torch.cat((position / self.area_size, *time_left, latent), -1)
 
 
 def _action_features(action: torch.Tensor) -> torch.Tensor:
@@ -253,8 +275,8 @@ class ImageActorNet(nn.Module):
             num_cells=list(spec.hidden),
         )
 
-    def forward(self, image, position):
-        return self.head(self.encoder(image, position))  # (*B, 1), pre-tanh
+    def forward(self, image, position, *time_left):
+        return self.head(self.encoder(image, position, *time_left))  # (*B, 1), pre-tanh
 
 
 class ImageCriticNet(nn.Module):
@@ -265,8 +287,9 @@ class ImageCriticNet(nn.Module):
             in_features=self.encoder.out_features + 2, out_features=1, num_cells=list(spec.hidden)
         )
 
-    def forward(self, image, position, action):
-        state = self.encoder(image, position)
+    def forward(self, image, position, *rest):
+        *time_left, action = rest
+        state = self.encoder(image, position, *time_left)
         return self.head(torch.cat((state, _action_features(action)), -1))  # (*B, 1)
 
 
@@ -370,8 +393,8 @@ class ImageValueNet(nn.Module):
             in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
         )
 
-    def forward(self, image, position):
-        return self.head(self.encoder(image, position))
+    def forward(self, image, position, *time_left):
+        return self.head(self.encoder(image, position, *time_left))
 
 
 class VectorValueNet(nn.Module):

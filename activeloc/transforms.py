@@ -5,7 +5,9 @@ key (added)         shape               meaning / range
 ==================  ==================  =================================================
 ``observation``     (*B, 2 + 3m)        :class:`MultimodalObservation`: robot position,
                     (*B, 2 + 4m)        measurements, estimates; 2 + 4m with bearings as
-                                        (cos, sin) pairs (the default)
+                                        (cos, sin) pairs (the default); + 6m with belief
+                                        statistics, + 1 with the time feature
+``time_left``       (*B, 1)             :class:`TimeLeft`: share of the episode to come
 ``belief_image``    (*B, 1, S, S)       :class:`BeliefImage`: sum of the targets'
                                         histograms, max 1, resized; float32 in [0, 1] or
                                         uint8 in [0, 255]
@@ -46,11 +48,13 @@ from activeloc.sensors import SENSORS
 __all__ = [
     "MultimodalObservation",
     "BeliefImage",
+    "TimeLeft",
     "RenderPixels",
     "make_env",
     "drop_log_belief",
     "OBS_KINDS",
     "BEARING_ENCODINGS",
+    "BELIEF_STATS",
     "IMAGE_DTYPES",
     "colormap_lut",
 ]
@@ -105,6 +109,24 @@ class _TdTransform(Transform):
         return self._call(tensordict)
 
 
+# Per-target belief statistics appended by ``belief_stats=True``, in this order.
+BELIEF_STATS = ("mean_x", "mean_y", "std_x", "std_y", "corr", "entropy")
+
+
+def _time_left(episode_step: torch.Tensor, max_steps: int) -> torch.Tensor:
+    """(*B, 1) int steps since reset -> (*B, 1) float share of the episode still to come."""
+    return (max_steps - episode_step).to(torch.float32) / max_steps
+
+
+def _check_max_steps(max_steps) -> int:
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise ValueError(
+            f"max_steps must be the env's episode length (an integer >= 1) when time_feature "
+            f"is on, got {max_steps!r}"
+        )
+    return max_steps
+
+
 class MultimodalObservation(_TdTransform):
     """Writes ``observation``: robot position, measurements, estimates (the paper's vector).
 
@@ -113,12 +135,30 @@ class MultimodalObservation(_TdTransform):
     ``cos z_i, sin z_i`` and the size is 2 + 4m: an angle jumps from pi to -pi across the seam,
     its (cos, sin) pair does not.
 
+    Two options go beyond the paper's vector (both off by default) and are appended in this
+    order:
+
+    - ``belief_stats=True``: per target, six numbers from the normalized histogram
+      (:func:`activeloc.belief.statistics`): posterior mean (x, y), standard deviations (x, y),
+      x-y correlation and entropy, ``[mean_x, mean_y, std_x, std_y, corr, entropy]`` for target
+      1, then target 2, ...: +6m. The estimate says where a target probably is; these say how
+      sure the filter is and in which direction the uncertainty is long (a bearing belief is a
+      thin wedge along the bearing), which every planner reads from the whole belief. With
+      ``normalize`` the mean and standard deviations are divided by L and the entropy by its
+      maximum ``log G^2`` (1 = uniform, 0 = one cell); otherwise world units and nats.
+    - ``time_feature=True``: the share of the episode still to come,
+      ``(max_steps - episode_step) / max_steps`` in [0, 1]: +1. The episode is truncated at
+      ``max_steps``, so how much the next moves are worth depends on it.
+
     Args:
         sensor: the env's sensor name (``"bearing"`` or ``"range"``).
         area_size: the env's L.
         normalize: scale positions and estimates by 1 / L (to [0, 1]), ranges by 1 / (L sqrt 2)
             (the area diagonal) and angle-encoded bearings by 1 / pi (to [-1, 1]).
         bearing_encoding: ``"cossin"`` (default) or ``"angle"``; ignored for range.
+        belief_stats: append the per-target belief statistics (reads ``log_belief``).
+        time_feature: append the remaining episode time (reads ``episode_step``).
+        max_steps: the env's episode length; required with ``time_feature``.
 
     ``normalize=False, bearing_encoding="angle"`` gives the paper's raw vector. The spec is
     ``Bounded`` when every part is (bearings, a clamped robot), else ``Unbounded`` (ranges are
@@ -132,6 +172,9 @@ class MultimodalObservation(_TdTransform):
         *,
         normalize: bool = True,
         bearing_encoding: str = "cossin",
+        belief_stats: bool = False,
+        time_feature: bool = False,
+        max_steps: int | None = None,
         out_key: str = "observation",
     ):
         if sensor not in SENSORS:
@@ -142,19 +185,28 @@ class MultimodalObservation(_TdTransform):
                 f"got {bearing_encoding!r}"
             )
         _check_area(area_size)
-        super().__init__(
-            in_keys=["robot_position", "measurement", "target_estimate"], out_keys=[out_key]
-        )
+        if time_feature:
+            _check_max_steps(max_steps)
+        in_keys = ["robot_position", "measurement", "target_estimate"]
+        if belief_stats:
+            in_keys.append("log_belief")
+        if time_feature:
+            in_keys.append("episode_step")
+        super().__init__(in_keys=in_keys, out_keys=[out_key])
         self.sensor = sensor
         self.area_size = float(area_size)
         self.normalize = bool(normalize)
         self.periodic = SENSORS[sensor].periodic
         self.cossin = self.periodic and bearing_encoding == "cossin"
         self.bearing_encoding = bearing_encoding
+        self.belief_stats = bool(belief_stats)
+        self.time_feature = bool(time_feature)
+        self.max_steps = max_steps
 
     def observation_size(self, num_targets: int) -> int:
-        """Length of the vector for ``num_targets`` targets: 2 + 3m, or 2 + 4m with cos/sin."""
-        return 2 + (4 if self.cossin else 3) * num_targets
+        """Length of the vector for ``num_targets`` targets (see the class docstring)."""
+        per_target = (4 if self.cossin else 3) + (len(BELIEF_STATS) if self.belief_stats else 0)
+        return 2 + per_target * num_targets + int(self.time_feature)
 
     def _scales(self) -> tuple[float, float]:
         """(position scale, measurement scale) applied by ``normalize``."""
@@ -162,6 +214,15 @@ class MultimodalObservation(_TdTransform):
             return 1.0, 1.0
         meas = math.pi if self.periodic else self.area_size * math.sqrt(2.0)
         return self.area_size, meas
+
+    def _stats(self, log_belief: torch.Tensor, pos_scale: float) -> torch.Tensor:
+        """(*B, m, G, G) -> (*B, 6m) in the order of :data:`BELIEF_STATS`, target by target."""
+        st = B.statistics(log_belief, self.area_size)
+        ent = st.entropy
+        if self.normalize:
+            ent = ent / (2.0 * math.log(log_belief.shape[-1]))
+        parts = (st.mean / pos_scale, st.std / pos_scale, st.corr.unsqueeze(-1), ent.unsqueeze(-1))
+        return torch.cat(parts, -1).flatten(-2)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         pos = next_tensordict["robot_position"]  # (*B, 2)
@@ -173,8 +234,12 @@ class MultimodalObservation(_TdTransform):
         else:
             meas = z / meas_scale
         # Division, not multiplication by 1 / L: x <= L then gives x / L <= 1 exactly (spec).
-        obs = torch.cat((pos / pos_scale, meas, est.flatten(-2) / pos_scale), -1)
-        next_tensordict.set(self.out_keys[0], obs)
+        parts = [pos / pos_scale, meas, est.flatten(-2) / pos_scale]
+        if self.belief_stats:
+            parts.append(self._stats(next_tensordict["log_belief"], pos_scale))
+        if self.time_feature:
+            parts.append(_time_left(next_tensordict["episode_step"], self.max_steps))
+        next_tensordict.set(self.out_keys[0], torch.cat(parts, -1))
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
@@ -191,13 +256,48 @@ class MultimodalObservation(_TdTransform):
             lo_z, hi_z, width = -math.pi / meas_scale, math.pi / meas_scale, m
         else:
             lo_z, hi_z, width = -inf, inf, m
-        low = torch.tensor([lo_pos] * 2 + [lo_z] * width + [0.0] * (2 * m))
-        high = torch.tensor([hi_pos] * 2 + [hi_z] * width + [self.area_size / pos_scale] * (2 * m))
+        side = self.area_size / pos_scale
+        low = [lo_pos] * 2 + [lo_z] * width + [0.0] * (2 * m)
+        high = [hi_pos] * 2 + [hi_z] * width + [side] * (2 * m)
+        if self.belief_stats:
+            G = observation_spec["log_belief"].shape[-1]
+            max_ent = 1.0 if self.normalize else 2.0 * math.log(G)
+            # A distribution on [0, L] has std <= L / 2 (half its mass at each end).
+            low += [0.0, 0.0, 0.0, 0.0, -1.0, 0.0] * m
+            high += [side, side, side / 2, side / 2, 1.0, max_ent] * m
+        if self.time_feature:
+            low, high = low + [0.0], high + [1.0]
+        low, high = torch.tensor(low), torch.tensor(high)
         if torch.isfinite(low).all() and torch.isfinite(high).all():
             spec = Bounded(low.expand(shape), high.expand(shape), shape=shape, device=dev)
         else:
             spec = Unbounded(shape=shape, device=dev)
         observation_spec[self.out_keys[0]] = spec
+        return observation_spec
+
+
+class TimeLeft(_TdTransform):
+    """Writes ``time_left`` (*B, 1): ``(max_steps - episode_step) / max_steps`` in [0, 1].
+
+    The image actor's time feature (``make_env("image", time_feature=True)``); the multimodal
+    vector carries the same number itself (:class:`MultimodalObservation`).
+    """
+
+    def __init__(self, max_steps: int, out_key: str = "time_left"):
+        super().__init__(in_keys=["episode_step"], out_keys=[out_key])
+        self.max_steps = _check_max_steps(max_steps)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict.set(
+            self.out_keys[0], _time_left(next_tensordict["episode_step"], self.max_steps)
+        )
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        shape = (*observation_spec.shape, 1)
+        observation_spec[self.out_keys[0]] = Bounded(
+            0.0, 1.0, shape=shape, device=observation_spec.device
+        )
         return observation_spec
 
 
@@ -369,6 +469,8 @@ def make_env(
     antialias: bool = True,
     normalize: bool = True,
     bearing_encoding: str = "cossin",
+    belief_stats: bool = False,
+    time_feature: bool = False,
     pixels: bool = False,
     pixels_size=128,
     pixels_show_truth: bool = False,
@@ -376,25 +478,38 @@ def make_env(
 ) -> TransformedEnv:
     """``TransformedEnv(ActiveLocalizationEnv(**env_kwargs), Compose(...))`` with observations.
 
-    ``obs="multimodal"`` adds ``observation`` (:class:`MultimodalObservation`, with ``normalize``
-    and ``bearing_encoding``); ``obs="image"`` adds ``belief_image`` (:class:`BeliefImage`, with
-    ``image_size``, ``image_dtype`` and ``antialias``) and the policy reads ``robot_position``
-    next to it. ``pixels=True`` adds ``pixels`` (:class:`RenderPixels`, ``pixels_size``,
-    ``pixels_show_truth``) for ``torchrl.record.VideoRecorder``. ``log_belief`` stays in the
+    ``obs="multimodal"`` adds ``observation`` (:class:`MultimodalObservation`, with
+    ``normalize``, ``bearing_encoding``, ``belief_stats`` and ``time_feature``); ``obs="image"``
+    adds ``belief_image`` (:class:`BeliefImage`, with ``image_size``, ``image_dtype`` and
+    ``antialias``) and the policy reads ``robot_position`` next to it, and with
+    ``time_feature=True`` also ``time_left`` (:class:`TimeLeft`); ``belief_stats`` is for the
+    multimodal vector only (the image already is the whole belief). ``pixels=True`` adds
+    ``pixels`` (:class:`RenderPixels`, ``pixels_size``, ``pixels_show_truth``) for
+    ``torchrl.record.VideoRecorder``. ``log_belief`` stays in the
     tensordict (it is the filter's state); see :func:`drop_log_belief`.
     """
     if obs not in OBS_KINDS:
         raise ValueError(f"obs must be one of {list(OBS_KINDS)}, got {obs!r}")
+    if belief_stats and obs != "multimodal":
+        raise ValueError("belief_stats is an option of obs='multimodal' (the image is the belief)")
     base = ActiveLocalizationEnv(**env_kwargs)
     p = base.params
     if obs == "multimodal":
         parts = [
             MultimodalObservation(
-                p.sensor, p.area_size, normalize=normalize, bearing_encoding=bearing_encoding
+                p.sensor,
+                p.area_size,
+                normalize=normalize,
+                bearing_encoding=bearing_encoding,
+                belief_stats=belief_stats,
+                time_feature=time_feature,
+                max_steps=p.max_steps,
             )
         ]
     else:
         parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
+        if time_feature:
+            parts.append(TimeLeft(p.max_steps))
     if pixels:
         parts.append(RenderPixels(p.area_size, pixels_size, show_truth=pixels_show_truth))
     return TransformedEnv(base, Compose(*parts))

@@ -22,7 +22,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
   max_steps: 50  # episode length (paper: 50)
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
-  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity;
+                 # info_gain: decrease of the beliefs' total entropy (nats, no truth)
   num_envs: 16  # envs stepped as one batch by the collector
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
@@ -38,6 +39,7 @@ model:  # networks (activeloc.models.ModelSpec)
   hidden: [256, 256]  # actor and critic MLP heads
   heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
+  time_feature: false  # true: the remaining episode time (time_left) next to the robot position
 
 collector:
   total_frames: 24_000  # env steps over all envs (a frame = one env step)
@@ -51,6 +53,11 @@ collector:
 
 replay_buffer:
   size: 200_000  # transitions (2 KiB each with 32 px uint8 images: 0.4 GiB)
+  n_steps: 1  # n-step returns (TorchRL MultiStepTransform); 1: one-step TD (the paper)
+  prioritized: false  # true: prioritized replay (TensorDictPrioritizedReplayBuffer); priorities
+                     # follow the TD errors where the recipe calls T.update_priorities
+  alpha: 0.6  # prioritized: priority exponent (0: uniform)
+  beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
 
 optim:
   batch_size: 64  # transitions per update (the CNN updates dominate the CPU time)

@@ -22,7 +22,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
   max_steps: 50  # episode length (paper: 50)
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
-  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity;
+                 # info_gain: decrease of the beliefs' total entropy (nats, no truth)
   num_envs: 16  # envs stepped as one batch by the collector
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
@@ -34,6 +35,8 @@ model:  # networks (activeloc.models.ModelSpec)
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
   normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
+  belief_stats: false  # true: + per target the belief's mean, std (x, y), correlation, entropy
+  time_feature: false  # true: + the remaining episode time (max_steps - step) / max_steps
 
 collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)
@@ -47,6 +50,11 @@ collector:
 
 replay_buffer:
   size: 1_000_000  # transitions (~100 bytes each: 0.1 GiB)
+  n_steps: 1  # n-step returns (TorchRL MultiStepTransform); 1: one-step TD (the paper)
+  prioritized: false  # true: prioritized replay (TensorDictPrioritizedReplayBuffer); priorities
+                     # follow the TD errors where the recipe calls T.update_priorities
+  alpha: 0.6  # prioritized: priority exponent (0: uniform)
+  beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
 
 optim:
   batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)

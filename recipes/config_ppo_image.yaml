@@ -24,7 +24,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
   max_steps: 50  # episode length (paper: 50)
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
-  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity
+  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity;
+                 # info_gain: decrease of the beliefs' total entropy (nats, no truth)
   num_envs: 16  # envs stepped as one batch by the collector
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
@@ -40,6 +41,7 @@ model:  # networks (activeloc.models.ModelSpec)
   hidden: [256, 256]  # actor and value MLP heads
   heading_scale: 2.0  # heading = k pi tanh(u) sampled from a TanhNormal on [-k pi, k pi]; the env
                       # wraps it; k = 2 keeps every heading away from the tanh's saturation
+  time_feature: false  # true: the remaining episode time (time_left) next to the robot position
 
 collector:
   total_frames: 120_000  # env steps over all envs (a frame = one env step)

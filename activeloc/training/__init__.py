@@ -6,7 +6,7 @@ module                                     holds
 :mod:`~activeloc.training.config`          config validation, env / model parameters
 :mod:`~activeloc.training.run`             run start, loggers, per-batch bookkeeping, run end
 :mod:`~activeloc.training.collect`         training env, collectors (single / multi_sync /
-                                           Ray), replay buffer
+                                           Ray), replay buffer (n-step, prioritized)
 :mod:`~activeloc.training.evaluation`      periodic and final evaluation, training curves
 :mod:`~activeloc.training.td3`             TD3: loss, exploration noise, optimizers, its fields
 :mod:`~activeloc.training.sac`             SAC: loss, optimizers, its fields
@@ -25,6 +25,7 @@ from activeloc.training.collect import (
     make_train_env,
     to_rollout,
     to_transitions,
+    update_priorities,
 )
 from activeloc.training.config import (
     ConfigError,
@@ -67,6 +68,7 @@ __all__ = [
     "make_replay_buffer",
     "to_rollout",
     "to_transitions",
+    "update_priorities",
     "Evaluator",
     "eval_config",
     "final_evaluation",

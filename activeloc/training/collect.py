@@ -1,6 +1,7 @@
 """Where the frames come from and where they are kept: the training env, the collectors
-(``collector.kind``: ``single``, ``multi_sync``, ``ray``), the replay buffer, and the key
-selection that keeps the raw beliefs out of both.
+(``collector.kind``: ``single``, ``multi_sync``, ``ray``), the replay buffer (uniform or
+prioritized, one-step or n-step transitions), and the key selection that keeps the raw beliefs
+out of both.
 """
 
 from __future__ import annotations
@@ -13,19 +14,30 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector, MultiSyncCollector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
-from torchrl.envs import RewardSum, TransformedEnv
+from torchrl.data import (
+    LazyTensorStorage,
+    TensorDictPrioritizedReplayBuffer,
+    TensorDictReplayBuffer,
+)
+from torchrl.envs import MultiStepTransform, RewardSum, Transform, TransformedEnv
 
 from activeloc.models import ModelSpec
-from activeloc.training.config import env_kwargs, make_model_spec, ray_settings
+from activeloc.training.config import (
+    env_kwargs,
+    make_model_spec,
+    ray_settings,
+    replay_settings,
+)
 from activeloc.transforms import make_env
 
 __all__ = [
     "make_train_env",
     "make_collector",
     "make_replay_buffer",
+    "update_priorities",
     "to_rollout",
     "to_transitions",
+    "Transitions",
 ]
 
 
@@ -38,6 +50,8 @@ def make_train_env(cfg: DictConfig, spec: ModelSpec, device) -> TransformedEnv:
         antialias=spec.antialias,
         normalize=spec.normalize,
         bearing_encoding=spec.bearing_encoding,
+        belief_stats=spec.belief_stats,
+        time_feature=spec.time_feature,
         batch_size=(cfg.env.num_envs,),
         device=device,
         seed=cfg.seed,
@@ -153,12 +167,84 @@ def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
     return collector
 
 
+class Transitions(Transform):
+    """A replay buffer's write step: collected (..., T) batches in, flat transitions out.
+
+    Each env's row of the batch is a piece of its trajectory (time last, as collectors write it).
+    With ``n_steps = 1`` the rows are just flattened. With ``n_steps > 1`` TorchRL's
+    :class:`~torchrl.envs.MultiStepTransform` first turns every step into an n-step transition:
+    ``("next", "reward")`` becomes ``sum_{i<k} gamma^i r_{t+i}``, the ``"next"`` observation is
+    the one ``k`` steps ahead, and ``steps_to_next_obs = k``, where ``k = n`` except where the
+    episode ends first (then the window stops at its last step). It keeps the last ``n`` steps of
+    each row between batches, so windows run across batch boundaries and each batch's last ``n``
+    steps are written with the next batch.
+
+    The bootstrap is then ``gamma^k Q(s_{t+k})``: TorchRL's ``TD0Estimator`` (the TD3 and SAC
+    losses' value estimator) raises its gamma to the power ``steps_to_next_obs`` per transition,
+    so the losses keep ``optim.gamma``. ``("next", "terminated")`` (and ``done``, ``truncated``)
+    are taken at the window's last step (TorchRL's default keeps the first step's), so a window
+    that reaches a true termination does not bootstrap, and one cut by the time limit does.
+    """
+
+    def __init__(self, n_steps: int = 1, gamma: float = 0.99):
+        super().__init__()
+        self.n_steps = int(n_steps)
+        self.multi_step = None
+        if self.n_steps > 1:
+            self.multi_step = MultiStepTransform(self.n_steps, gamma, done_keys=[])
+
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase | None:
+        if self.multi_step is None:
+            return tensordict.reshape(-1)
+        if tensordict.ndim < 2:
+            raise ValueError(
+                f"replay_buffer.n_steps={self.n_steps} needs the collected batch with its time "
+                f"dimension, (envs, T) or (workers, envs, T) (see to_transitions); got a batch "
+                f"of shape {tuple(tensordict.shape)}"
+            )
+        rows = tensordict.reshape(-1, tensordict.shape[-1])
+        out = self.multi_step.inv(rows)
+        return None if out is None else out.reshape(-1)
+
+
 def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
-    """Uniform replay over a LazyTensorStorage on the training device."""
-    return TensorDictReplayBuffer(
+    """Replay over a LazyTensorStorage on the training device, written through
+    :class:`Transitions` (``replay_buffer.n_steps``, default 1).
+
+    ``replay_buffer.prioritized: true`` gives TorchRL's ``TensorDictPrioritizedReplayBuffer``
+    (proportional, ``alpha``, importance weights with a fixed ``beta``): new transitions get the
+    largest priority so far, samples carry ``priority_weight``, which the TD3 and SAC losses
+    apply to their critic loss by themselves, and :func:`update_priorities` writes the sampled
+    TD errors back after each update.
+    """
+    rb = replay_settings(cfg)
+    kw = dict(
         storage=LazyTensorStorage(cfg.replay_buffer.size, device=device),
         batch_size=cfg.optim.batch_size,
+        transform=Transitions(rb["n_steps"], cfg.optim.gamma),
     )
+    if rb["prioritized"]:
+        return TensorDictPrioritizedReplayBuffer(
+            alpha=rb["alpha"], beta=rb["beta"], priority_key="td_error", **kw
+        )
+    return TensorDictReplayBuffer(**kw)
+
+
+def update_priorities(buffer, sample: TensorDictBase, abs_td_error: torch.Tensor) -> None:
+    """Set the priorities of a sampled batch to its TD errors ``|Q - target|``; a no-op for a
+    uniform buffer, so a recipe calls it unconditionally.
+
+    ``abs_td_error`` is (N,) or (num_critics, N) (the larger critic's error is kept).
+    ``TD3Loss.value_loss`` reports the *squared* error per critic as ``metadata["td_error"]``:
+    pass its square root. ``SACLoss`` writes ``|Q - target|`` (max over critics) into the
+    sample as ``"td_error"``.
+    """
+    if not isinstance(buffer, TensorDictPrioritizedReplayBuffer):
+        return
+    err = abs_td_error.detach()
+    if err.ndim > 1:
+        err = err.amax(0)
+    buffer.update_priority(sample.get("index"), err)
 
 
 def to_rollout(batch: TensorDictBase, obs_keys, extra=()) -> TensorDictBase:
@@ -173,6 +259,7 @@ def to_rollout(batch: TensorDictBase, obs_keys, extra=()) -> TensorDictBase:
 
 
 def to_transitions(batch: TensorDictBase, obs_keys) -> TensorDictBase:
-    """Flatten a collected (N, T) batch to (N * T,) transitions holding only what the
-    off-policy losses read."""
-    return to_rollout(batch.reshape(-1), obs_keys)
+    """A collected (..., T) batch with only what the off-policy losses read, for
+    ``buffer.extend``: the buffer of :func:`make_replay_buffer` flattens it into transitions
+    (n-step ones with ``replay_buffer.n_steps > 1``), so the time dimension is kept here."""
+    return to_rollout(batch, obs_keys)

@@ -25,6 +25,7 @@ __all__ = [
     "problem_kwargs",
     "make_model_spec",
     "ray_settings",
+    "replay_settings",
 ]
 
 LOGGER_BACKENDS = ("wandb", "csv")
@@ -33,6 +34,8 @@ LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
 COLLECTOR_KINDS = ("single", "multi_sync", "ray")
 # collector.kind=ray fields that older configs lack: their defaults (see collect.make_collector).
 RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
+# replay_buffer fields that older configs lack: their defaults (see collect.make_replay_buffer).
+REPLAY_DEFAULTS = {"n_steps": 1, "prioritized": False, "alpha": 0.6, "beta": 0.4}
 
 
 class ConfigError(ValueError):
@@ -163,6 +166,13 @@ def validate_off_policy(cfg) -> None:
     if size < batch:
         raise ConfigError(f"replay_buffer.size ({size}) must be >= optim.batch_size ({batch})")
     check(cfg, "optim.learning_starts", int, 0)
+    check(cfg, "replay_buffer.n_steps", int, 1, default=REPLAY_DEFAULTS["n_steps"])
+    prioritized = OmegaConf.select(cfg, "replay_buffer.prioritized", default=False)
+    if not isinstance(prioritized, bool):
+        raise ConfigError(f"replay_buffer.prioritized must be true or false, got {prioritized!r}")
+    if prioritized:
+        check(cfg, "replay_buffer.alpha", float, 0, default=REPLAY_DEFAULTS["alpha"])
+        check(cfg, "replay_buffer.beta", float, 0, 1, default=REPLAY_DEFAULTS["beta"])
     for key in ("optim.lr_actor", "optim.lr_critic", "optim.utd_ratio"):
         check(cfg, key, float, 0, low_open=True)
     check(cfg, "optim.gamma", float, 0, 1, low_open=True)
@@ -174,6 +184,14 @@ def validate_off_policy(cfg) -> None:
 def ray_settings(cfg) -> dict:
     """``collector.ray_address`` / ``cpus_per_worker`` / ``gpus_per_worker``, defaults filled."""
     return {k: OmegaConf.select(cfg, f"collector.{k}", default=v) for k, v in RAY_DEFAULTS.items()}
+
+
+def replay_settings(cfg) -> dict:
+    """``replay_buffer.n_steps`` / ``prioritized`` / ``alpha`` / ``beta``, defaults filled."""
+    return {
+        k: OmegaConf.select(cfg, f"replay_buffer.{k}", default=v)
+        for k, v in REPLAY_DEFAULTS.items()
+    }
 
 
 def env_kwargs(cfg: DictConfig) -> dict:
@@ -198,4 +216,10 @@ def make_model_spec(cfg: DictConfig) -> ModelSpec:
     """The networks' spec: ``cfg.model`` (unset fields: ModelSpec defaults) plus env facts."""
     m = OmegaConf.to_container(cfg.model, resolve=True)
     p = EnvParams(**problem_kwargs(cfg))
-    return ModelSpec(**m, area_size=float(p.area_size), sensor=p.sensor, num_targets=p.num_targets)
+    return ModelSpec(
+        **m,
+        area_size=float(p.area_size),
+        sensor=p.sensor,
+        num_targets=p.num_targets,
+        max_steps=p.max_steps,
+    )
