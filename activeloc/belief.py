@@ -139,16 +139,16 @@ def image_mean(log_belief: torch.Tensor) -> torch.Tensor:
 def entropy(log_belief: torch.Tensor) -> torch.Tensor:
     """Entropy (nats) of each normalized histogram: (*B, m, G, G) -> (*B, m).
 
-    The histogram is ``p = exp(l) / Z`` with ``Z = sum exp(l)``, and
-    ``H = log Z - sum_v p(v) l(v)``: no ``log p`` is formed, and cells where ``p`` underflows to
-    0 add 0 (the limit of ``p log p``). 0 for a single cell, ``log G^2`` for the uniform
-    histogram.
+    With ``h = exp(l - max l)`` and ``Z = sum h``, ``H = log Z - sum_v h(v) (l(v) - max l) / Z``:
+    one ``exp`` pass and no ``log p``; cells where ``h`` underflows to 0 add 0 (the limit of
+    ``p log p``; the filter's log-likelihoods are finite, so no ``0 * inf``). 0 for a single
+    cell, ``log G^2`` for the uniform histogram.
     """
     flat = log_belief.flatten(-2)
-    log_z = flat.logsumexp(-1)
-    p = (flat - log_z.unsqueeze(-1)).exp()
-    # The filter's log-likelihoods are finite, so p * l is 0 (not NaN) where p underflows.
-    return log_z - (p * flat).sum(-1)
+    shifted = flat - flat.amax(-1, keepdim=True)
+    h = shifted.exp()
+    z = h.sum(-1)
+    return z.log() - (h * shifted).sum(-1) / z
 
 
 class BeliefStatistics(NamedTuple):
@@ -165,19 +165,21 @@ def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     """
     G = log_belief.shape[-1]
     coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
-    log_z = log_belief.flatten(-2).logsumexp(-1)  # (*B, m)
-    p = (log_belief - log_z[..., None, None]).exp()
-    px, py = p.sum(-2), p.sum(-1)  # marginals of x (over rows) and of y (over columns)
+    shifted = log_belief - log_belief.amax((-2, -1), keepdim=True)
+    h = shifted.exp()  # the only exp pass; the sums below are divided by z, not h itself
+    hy = h.sum(-1)  # (*B, m, G): unnormalized marginal of y (rows)
+    z = hy.sum(-1)  # (*B, m), >= 1 (the maximal cell is exp(0))
+    py, px = hy / z.unsqueeze(-1), h.sum(-2) / z.unsqueeze(-1)
     mx, my = (px * coords).sum(-1), (py * coords).sum(-1)
     dx = coords - mx.unsqueeze(-1)  # (*B, m, G); centred sums: no cancellation in the variances
     dy = coords - my.unsqueeze(-1)
     vx, vy = (px * dx * dx).sum(-1), (py * dy * dy).sum(-1)
-    # Row r is y, column c is x: cov = sum_rc dy_r p_rc dx_c.
-    cov = (dy.unsqueeze(-2) @ p @ dx.unsqueeze(-1)).squeeze(-1).squeeze(-1)
+    # Row r is y, column c is x: cov = sum_rc dy_r p_rc dx_c, a matrix-vector product per plane.
+    cov = ((h @ dx.unsqueeze(-1)).squeeze(-1) * dy).sum(-1) / z
     sx, sy = vx.sqrt(), vy.sqrt()
     denom = sx * sy
     corr = torch.where(denom > 0, cov / denom.clamp_min(_TINY), torch.zeros_like(cov))
-    ent = log_z - (p * log_belief).sum((-2, -1))
+    ent = z.log() - (h * shifted).sum((-2, -1)) / z
     return BeliefStatistics(
         torch.stack((mx, my), -1), torch.stack((sx, sy), -1), corr.clamp(-1.0, 1.0), ent
     )
