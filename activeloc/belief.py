@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import NamedTuple
 
 import torch
 
@@ -26,6 +27,9 @@ __all__ = [
     "estimate",
     "belief_image",
     "image_mean",
+    "entropy",
+    "statistics",
+    "BeliefStatistics",
     "predict",
     "gaussian_kernel1d",
     "measurement_step",
@@ -130,6 +134,55 @@ def image_mean(log_belief: torch.Tensor) -> torch.Tensor:
     for s in chunks:
         out[s] = _image_mean(lb[s])
     return out.view(batch)
+
+
+def entropy(log_belief: torch.Tensor) -> torch.Tensor:
+    """Entropy (nats) of each normalized histogram: (*B, m, G, G) -> (*B, m).
+
+    With ``h = exp(l - max l)`` and ``Z = sum h``, ``H = log Z - sum_v h(v) (l(v) - max l) / Z``:
+    one ``exp`` pass and no ``log p``; cells where ``h`` underflows to 0 add 0 (the limit of
+    ``p log p``; the filter's log-likelihoods are finite, so no ``0 * inf``). 0 for a single
+    cell, ``log G^2`` for the uniform histogram.
+    """
+    flat = log_belief.flatten(-2)
+    shifted = flat - flat.amax(-1, keepdim=True)
+    h = shifted.exp()
+    z = h.sum(-1)
+    return z.log() - (h * shifted).sum(-1) / z
+
+
+class BeliefStatistics(NamedTuple):
+    mean: torch.Tensor  # (*B, m, 2): (x, y), world units
+    std: torch.Tensor  # (*B, m, 2): standard deviations along x and y
+    corr: torch.Tensor  # (*B, m): x-y correlation in [-1, 1], 0 where a std is 0
+    entropy: torch.Tensor  # (*B, m): nats, as :func:`entropy`
+
+
+def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
+    """Posterior mean, standard deviations, correlation and entropy of each normalized histogram.
+
+    Every cell counts at its centre. One ``exp`` pass serves the moments and the entropy.
+    """
+    G = log_belief.shape[-1]
+    coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
+    shifted = log_belief - log_belief.amax((-2, -1), keepdim=True)
+    h = shifted.exp()  # the only exp pass; the sums below are divided by z, not h itself
+    hy = h.sum(-1)  # (*B, m, G): unnormalized marginal of y (rows)
+    z = hy.sum(-1)  # (*B, m), >= 1 (the maximal cell is exp(0))
+    py, px = hy / z.unsqueeze(-1), h.sum(-2) / z.unsqueeze(-1)
+    mx, my = (px * coords).sum(-1), (py * coords).sum(-1)
+    dx = coords - mx.unsqueeze(-1)  # (*B, m, G); centred sums: no cancellation in the variances
+    dy = coords - my.unsqueeze(-1)
+    vx, vy = (px * dx * dx).sum(-1), (py * dy * dy).sum(-1)
+    # Row r is y, column c is x: cov = sum_rc dy_r p_rc dx_c, a matrix-vector product per plane.
+    cov = ((h @ dx.unsqueeze(-1)).squeeze(-1) * dy).sum(-1) / z
+    sx, sy = vx.sqrt(), vy.sqrt()
+    denom = sx * sy
+    corr = torch.where(denom > 0, cov / denom.clamp_min(_TINY), torch.zeros_like(cov))
+    ent = z.log() - (h * shifted).sum((-2, -1)) / z
+    return BeliefStatistics(
+        torch.stack((mx, my), -1), torch.stack((sx, sy), -1), corr.clamp(-1.0, 1.0), ent
+    )
 
 
 def gaussian_kernel1d(std_cells: float, device=None) -> torch.Tensor:

@@ -171,7 +171,8 @@ class ActiveLocalizationEnv(EnvBase):
     ``localization_error``  (*B, m)             ||q_hat_i - q_i||, q_i now (default) or at reset
                                                 (``error_reference="initial"``)
     ``episode_step``        (*B, 1)             steps since reset (int64)
-    ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image
+    ``reward``              (*B, 1)             ``error``: -mean error; ``belief``: -mean image;
+                                                ``info_gain``: entropy decrease (nats)
     ``done`` etc.           (*B, 1)             ``truncated`` after ``max_steps``; ``terminated``
                                                 when the mean error < ``terminate_error``
     ======================  ==================  ==============================================
@@ -392,7 +393,8 @@ class ActiveLocalizationEnv(EnvBase):
             error = (est - initial).norm(dim=-1)
         else:
             error = (est - targets).norm(dim=-1)
-        reward = self.reward_fn(RewardInputs(error, log_belief, img_mean)).unsqueeze(-1)
+        inputs = RewardInputs(error, log_belief, img_mean, tensordict.get("log_belief"))
+        reward = self.reward_fn(inputs).unsqueeze(-1)
         t = tensordict.get("episode_step") + 1
         truncated = t >= p.max_steps
         if p.terminate_error is not None:
