@@ -10,8 +10,12 @@ None of these functions mutates its inputs.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
+import types
+import warnings
+from dataclasses import dataclass
 
 import torch
 
@@ -28,8 +32,10 @@ __all__ = [
     "image_mean",
     "predict",
     "gaussian_kernel1d",
-    "measurement_step",
     "blur_matrix",
+    "KernelConfig",
+    "measurement_step",
+    "make_measurement_step",
 ]
 
 # Beliefs that exp() underflows to zero come back from the linear-space blur as zeros; log(0) is
@@ -71,8 +77,8 @@ def filter_update(
 
     ``field`` (*B, G, G) is the sensor's noiseless measurement from the robot to every cell (one
     per env, shared by the targets), ``z`` (*B, m) the noisy measurements. On the CPU the batch is
-    processed a few envs at a time (see :func:`measurement_step`), so the temporaries stay small;
-    the input is left untouched (rollouts keep every step's belief).
+    processed a few envs at a time (as in :func:`measurement_step`), so the temporaries stay
+    small; the input is left untouched (rollouts keep every step's belief).
     """
     lb, batch = _flat(log_belief, 3)
     n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
@@ -147,9 +153,7 @@ def predict(log_belief: torch.Tensor, motion_std: float, area_size: float) -> to
     reflect off the area's walls. Returns a max-normalized log belief of the same shape.
 
     Each axis is one matrix product with :func:`blur_matrix` (the kernel with the walls' mirror
-    images folded in): ``K @ H @ K^T``. On the 2-core CPU (100 envs, m = 4, G = 200, 21 taps)
-    the blur took 190 ms this way against 680 ms for mirror padding plus two ``conv2d`` calls
-    (same result to 3e-8), the whole prediction 281 ms against 737 ms.
+    images folded in): ``K @ H @ K^T``.
     """
     G = log_belief.shape[-1]
     K = blur_matrix(G, motion_std * G / area_size, log_belief.device)
@@ -180,62 +184,134 @@ def blur_matrix(grid_size: int, std_cells: float, device=None) -> torch.Tensor:
     return K.index_put_((out, src), k.repeat(n), accumulate=True)
 
 
+# ------------------------------------------------------------------------- the measurement step
+@dataclass(frozen=True, eq=False)
+class KernelConfig:
+    """What every measurement-step kernel of one env shares, fixed for the env's lifetime.
+
+    ``sensor`` gives the field and the residual's periodicity, ``noise_std`` the likelihood's
+    width, ``area_size`` and ``grid_size`` the grid (its cell centres, ``centers`` (G,) on
+    ``device``, are derived), ``estimator`` the point estimate (``"argmax"``, ``"mean"`` or
+    ``"corner"``, see :func:`estimate`). A new option of the kernels is one more field here.
+    """
+
+    sensor: SensorModel
+    noise_std: float
+    area_size: float
+    grid_size: int
+    estimator: str = "argmax"
+    device: torch.device | str | None = None
+    centers: torch.Tensor = dataclasses.field(init=False, repr=False)
+
+    def __post_init__(self):
+        if self.estimator not in _ESTIMATORS:
+            raise ValueError(
+                f"estimator must be 'argmax', 'mean' or 'corner', got {self.estimator!r}"
+            )
+        if not (isinstance(self.noise_std, (int, float)) and self.noise_std > 0):
+            raise ValueError(f"noise_std must be a number > 0, got {self.noise_std!r}")
+        if isinstance(self.grid_size, bool) or not isinstance(self.grid_size, int):
+            raise ValueError(f"grid_size must be an integer >= 1, got {self.grid_size!r}")
+        if self.grid_size < 1:
+            raise ValueError(f"grid_size must be an integer >= 1, got {self.grid_size!r}")
+        xs = cell_centers(self.grid_size, self.area_size, device=self.device)
+        object.__setattr__(self, "centers", xs)
+
+    def field(self, robot: torch.Tensor, fused: bool = False) -> torch.Tensor:
+        """The sensor's noiseless field from ``robot`` (*B, 2) to every cell -> (*B, G, G).
+
+        ``fused``: the sensor's :meth:`~activeloc.sensors.SensorModel.fused_field`, the form the
+        compiled kernel uses.
+        """
+        fn = self.sensor.fused_field if fused else self.sensor.field
+        return fn(robot, self.centers, self.centers)
+
+
 def measurement_step(
+    config: KernelConfig,
     log_belief: torch.Tensor,
     robot: torch.Tensor,
     z: torch.Tensor,
-    xs: torch.Tensor,
-    ys: torch.Tensor,
-    sensor: SensorModel,
-    noise_std: float,
-    area_size: float,
-    estimator: str = "argmax",
     need_image_mean: bool = False,
     out: torch.Tensor | None = None,
 ):
-    """The env's hot path: update with ``z`` (*B, m) taken at ``robot`` (*B, 2), then estimate.
+    """Update with ``z`` (*B, m) taken at ``robot`` (*B, 2), then estimate (the env's hot path).
 
     Returns ``(log_belief (*B, m, G, G), estimate (*B, m, 2), image_mean (*B,) or None)``, the same
     as :func:`filter_update`, :func:`estimate` and :func:`image_mean` in a row. ``out``, if given,
     is a contiguous float32 tensor of the belief's shape that receives the new belief (and is
     returned as it); it must not overlap ``log_belief``.
 
-    What made it faster on the CPU (``benchmarks/env_throughput.py --quick --threads 1`` on the
-    shared 2-core machine, B = 256, m = 4, bearing, belief reward, ratios to one NumPy env: the
-    eager step before these changes 1.0x, now 2.2x eager and 2.6x compiled):
-
-    - chunks of about 2**18 cells (:data:`_CHUNK_CELLS`, an env or a few): the temporaries
-      stay in cache and the allocator hands the same blocks back for every chunk, instead of
-      full-size (B, m, G, G) temporaries that each fault in fresh pages;
-    - the field (the atan2 / hypot over the grid) once per env, only the residual per target;
-    - ``exp`` after a clamp at log(tiny): torch's CPU exp is ~40x slower on inputs whose result
-      underflows, and most cells of a belief are far below -87 after a few steps;
-    - the argmax from the row maxima that the normalization needs anyway (torch's full-plane
-      argmax is an unvectorized pass).
-
-    The bearing residual is squared as ``min(|d|, 2 pi - |d|)^2`` (``squared_residual``) rather
-    than wrapped with a remainder and a select: 2.2x -> 3.7x eager in the same benchmark.
-
-    ``out`` lets the env hand in a recycled buffer (:class:`activeloc.buffers.BufferPool`): a
-    fresh 164 MB tensor per step costs ~50 ms of page faults (B = 256, m = 4, G = 200, 1 thread).
-    ``compile=True`` in the env replaces this function on the CPU by :func:`_run_fused`
-    (compiled kernels per chunk of a few envs, the bearing field from a polynomial atan2); see
-    ``benchmarks/README.md`` for what each step bought.
+    The batch is processed a few envs at a time (about 2**18 cells on the CPU), so that the
+    temporaries stay in cache; the field (the sensor's atan2 / hypot over the grid) is computed
+    once per env and only the residual per target. :func:`make_measurement_step` returns this
+    function, or its compiled form, bound to one ``config``.
     """
-    return _run_chunks(
-        _measure_chunk,
-        None,
-        log_belief,
-        robot,
-        z,
-        xs,
-        ys,
-        sensor,
-        noise_std,
-        area_size,
-        estimator,
-        need_image_mean,
-        out,
+    return _run_chunks(_measure_chunk, None, config, log_belief, robot, z, need_image_mean, out)
+
+
+def make_measurement_step(config: KernelConfig, compile: bool = False):
+    """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
+    need_image_mean=False, out=None)`` with the same returns.
+
+    ``compile=True`` runs it through ``torch.compile``d kernels. On the CPU, per chunk of a few
+    envs (about 2**20 cells), one kernel writes the field (the sensor's ``fused_field``) and one
+    updates, max-normalizes, estimates and sums the image into the chunk's slice of the output,
+    so that every pass of a chunk stays in cache. Elsewhere one kernel takes the whole batch
+    (one launch; GPU memory bandwidth is the bound). The kernels are static-shape: each env calls
+    them with one shape (two graphs, with and without the image mean). Falls back to the eager
+    step, with a warning, where compiling is unavailable or fails at the first call.
+    """
+    eager = functools.partial(measurement_step, config)
+    if not compile:
+        return eager
+    try:
+        import torch._inductor.config as inductor_config
+
+        options = {}
+        # By default inductor inlines the long residual expression into every pass that reads
+        # the updated belief (max, normalize, argmax, image), recomputing it once per pass.
+        if hasattr(inductor_config, "realize_opcount_threshold"):
+            options["realize_opcount_threshold"] = 4
+
+        def comp(fn, **kw):
+            return torch.compile(_own_code(fn), dynamic=False, **kw)
+
+        if torch.device(config.centers.device).type == "cpu":
+            fn = functools.partial(
+                _run_fused, comp(_fused_field), comp(_measure_into, options=options), config
+            )
+        else:
+            fn = functools.partial(
+                _run_chunks, comp(_measure_chunk, options=options), math.inf, config
+            )
+    except Exception as err:  # no compiler backend on this platform
+        warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=2)
+        return eager
+    state = {"fn": fn}
+
+    def step(log_belief, robot, z, need_image_mean=False, out=None):
+        try:
+            return state["fn"](log_belief, robot, z, need_image_mean, out)
+        except Exception as err:  # e.g. no C++ compiler for inductor at first call
+            if state["fn"] is eager:
+                raise
+            warnings.warn(f"torch.compile failed ({err}); using eager mode", stacklevel=2)
+            state["fn"] = eager
+            return eager(log_belief, robot, z, need_image_mean, out)
+
+    return step
+
+
+def _own_code(fn):
+    """A copy of ``fn`` with a code object of its own.
+
+    Dynamo keeps compiled graphs, and its recompile limit (8), per code object; each env needs
+    two (reset without the image mean, step with it) for its shapes, so envs sharing one code
+    object would fall back to eager from the fifth env on.
+    """
+    return types.FunctionType(
+        fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__
     )
 
 
@@ -271,7 +347,8 @@ def _argmax_cells(x: torch.Tensor):
     """Row, column and value of each plane's first maximal cell (row-major): (..., G, G) -> (...).
 
     Same answer as ``x.flatten(-2).argmax(-1)`` (NaN counts as the maximum in both), from one
-    vectorized pass for the row maxima plus work on a single row per plane.
+    vectorized pass for the row maxima plus work on a single row per plane (torch's full-plane
+    argmax is an unvectorized pass).
     """
     row_max = x.amax(-1)  # (..., G)
     peak, row = row_max.max(-1)  # first row holding the maximum
@@ -293,33 +370,31 @@ def _update(lb, field, z, sensor: SensorModel, noise_std: float):
 
 
 def _image_mean(lb: torch.Tensor) -> torch.Tensor:
-    # Clamped at log(tiny): exp no longer underflows (see measurement_step) and the image, whose
-    # maximum is >= 1, changes by less than m G^2 * 1.2e-38.
+    # Clamped at log(tiny): torch's CPU exp is far slower on inputs whose result underflows, and
+    # most cells of a belief are below -87 after a few steps; the image, whose maximum is >= 1,
+    # changes by less than m G^2 * 1.2e-38.
     floor = math.ceil(math.log(torch.finfo(lb.dtype).tiny))
     img = lb.clamp_min(floor).exp_().sum(-3)
     return img.mean(dim=(-2, -1)) / img.amax(dim=(-2, -1))
 
 
-def _measure_chunk(lb, robot, z, xs, ys, sensor, noise_std, area_size, estimator, need_image_mean):
+def _measure_chunk(config: KernelConfig, lb, robot, z, need_image_mean):
     """:func:`measurement_step` on a flat batch (n, m, G, G): pure, so it can be compiled."""
-    field = sensor.field(robot, xs, ys)
-    return _measure_field(lb, field, z, sensor, noise_std, area_size, estimator, need_image_mean)
+    return _measure_field(config, lb, config.field(robot), z, need_image_mean)
 
 
-def _measure_field(lb, field, z, sensor, noise_std, area_size, estimator, need_image_mean):
+def _measure_field(config: KernelConfig, lb, field, z, need_image_mean):
     """Update, estimate and image mean of a flat batch from its precomputed ``field``."""
-    new, row, col = _update(lb, field, z, sensor, noise_std)
-    if estimator == "argmax":
-        est = _cell_centres(row, col, area_size / lb.shape[-1], lb.dtype)
+    new, row, col = _update(lb, field, z, config.sensor, config.noise_std)
+    if config.estimator == "argmax":
+        est = _cell_centres(row, col, config.area_size / lb.shape[-1], lb.dtype)
     else:
-        est = estimate(new, area_size, estimator)
+        est = estimate(new, config.area_size, config.estimator)
     return new, est, (_image_mean(new) if need_image_mean else None)
 
 
-def _flat_inputs(log_belief, robot, z, estimator):
+def _flat_inputs(log_belief, robot, z):
     """The hot path's inputs as flat batches: (N, m, G, G), (N, 2), (N, m), and ``*B``."""
-    if estimator not in _ESTIMATORS:
-        raise ValueError(f"estimator must be 'argmax', 'mean' or 'corner', got {estimator!r}")
     lb, batch = _flat(log_belief, 3)
     n, m = lb.shape[0], lb.shape[1]
     return lb, robot.expand(*batch, 2).reshape(n, 2), z.expand(*batch, m).reshape(n, m), batch
@@ -342,32 +417,17 @@ def _batch_shaped(new, est, img, shape, batch):
     )
 
 
-def _run_chunks(
-    chunk_fn,
-    chunk_cells,
-    log_belief,
-    robot,
-    z,
-    xs,
-    ys,
-    sensor,
-    noise_std,
-    area_size,
-    estimator,
-    need_image_mean,
-    out=None,
-):
+def _run_chunks(chunk_fn, chunk_cells, config, log_belief, robot, z, need_image_mean, out=None):
     """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
     applied to chunks of at most ``chunk_cells`` cells (None: the device's default)."""
-    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z, estimator)
-    args = (xs, ys, sensor, noise_std, area_size, estimator, need_image_mean)
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
     chunks = _chunks(lb.shape[0], math.prod(lb.shape[1:]), lb.device, chunk_cells)
     if len(chunks) == 1 and out is None:
-        new, est, img = chunk_fn(lb, robots, zs, *args)
+        new, est, img = chunk_fn(config, lb, robots, zs, need_image_mean)
     else:  # each chunk's result is copied out at once, so its blocks are reused by the next
         new, est, img = _chunk_outputs(lb, need_image_mean, out)
         for s in chunks:
-            new[s], est[s], img_s = chunk_fn(lb[s], robots[s], zs[s], *args)
+            new[s], est[s], img_s = chunk_fn(config, lb[s], robots[s], zs[s], need_image_mean)
             if img is not None:
                 img[s] = img_s
     return _batch_shaped(new, est, img, log_belief.shape, batch)
@@ -404,37 +464,22 @@ def _even_chunks(n: int, cells_per_item: int, budget: int) -> list[slice]:
 _FUSED_CHUNK_CELLS = 1 << 20
 
 
-def _measure_into(lb, field, z, out, sensor, noise_std, area_size, estimator, need_image_mean):
+def _measure_into(config: KernelConfig, lb, field, z, out, need_image_mean):
     """:func:`_measure_field`, writing the belief into ``out``: the compiled CPU kernel.
 
     With the copy into ``out`` inside the graph, inductor stores the normalized belief straight
     into the caller's buffer instead of a temporary.
     """
-    args = (sensor, noise_std, area_size, estimator, need_image_mean)
-    new, est, img = _measure_field(lb, field, z, *args)
+    new, est, img = _measure_field(config, lb, field, z, need_image_mean)
     out.copy_(new)
     return est, img
 
 
-def _fused_field(sensor, robot, xs, ys):
-    return sensor.fused_field(robot, xs, ys)
+def _fused_field(config: KernelConfig, robot):
+    return config.field(robot, fused=True)
 
 
-def _run_fused(
-    field_fn,
-    kernel,
-    log_belief,
-    robot,
-    z,
-    xs,
-    ys,
-    sensor,
-    noise_std,
-    area_size,
-    estimator,
-    need_image_mean,
-    out=None,
-):
+def _run_fused(field_fn, kernel, config, log_belief, robot, z, need_image_mean, out=None):
     """:func:`measurement_step` with two compiled kernels per chunk of a few envs (CPU).
 
     ``field_fn`` (:func:`_fused_field`) writes the chunk's fields, ``kernel``
@@ -442,12 +487,11 @@ def _run_fused(
     output. Two kernels rather than one: in one graph inductor inlines the field's long
     polynomial into each target's pass instead of storing it once.
     """
-    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z, estimator)
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
     new, est, img = _chunk_outputs(lb, need_image_mean, out)
-    args = (sensor, noise_std, area_size, estimator, need_image_mean)
     for s in _even_chunks(lb.shape[0], math.prod(lb.shape[1:]), _FUSED_CHUNK_CELLS):
-        field = field_fn(sensor, robots[s], xs, ys)
-        est[s], img_s = kernel(lb[s], field, zs[s], new[s], *args)
+        f = field_fn(config, robots[s])
+        est[s], img_s = kernel(config, lb[s], f, zs[s], new[s], need_image_mean)
         if img is not None:
             img[s] = img_s
     return _batch_shaped(new, est, img, log_belief.shape, batch)

@@ -7,11 +7,8 @@ changing quantity lives in the tensordict.
 
 from __future__ import annotations
 
-import functools
 import math
 import os
-import types
-import warnings
 from dataclasses import dataclass, fields
 
 import torch
@@ -200,9 +197,10 @@ class ActiveLocalizationEnv(EnvBase):
             **({"variance": p.target_motion_variance} if p.target_motion == "brownian" else {})
         )
         self.reward_fn = make_reward(p.reward)
-        self._xs = B.cell_centers(p.grid_size, p.area_size, device=self.device)
-        self._ys = self._xs
-        self._measure_fn = B.measurement_step
+        self._kernel = B.KernelConfig(
+            self.sensor, p.sigma, p.area_size, p.grid_size, p.estimator, device=self.device
+        )
+        self._measure_fn = B.make_measurement_step(self._kernel)
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.
@@ -219,17 +217,17 @@ class ActiveLocalizationEnv(EnvBase):
         TorchRL's env metaclass takes the constructor's ``compile=`` for itself and calls this
         method after ``__init__`` (TorchRL's own version would compile the whole
         ``step_and_maybe_reset`` and leave ``step`` eager). Here the belief kernels are
-        compiled (see ``_compile_or_eager``): on the CPU per chunk of a few envs, elsewhere on
-        the whole batch. Returns ``self``; :meth:`eager` undoes it.
+        compiled (see :func:`activeloc.belief.make_measurement_step`): on the CPU per chunk of a
+        few envs, elsewhere on the whole batch. Returns ``self``; :meth:`eager` undoes it.
         """
         if kwargs:
             raise TypeError(f"compile() takes no options in this env, got {sorted(kwargs)}")
-        self._measure_fn = _compile_or_eager(self.device, B.measurement_step)
+        self._measure_fn = B.make_measurement_step(self._kernel, compile=True)
         return self
 
     def eager(self):
         """Go back to the eager belief kernel (the default); returns ``self``."""
-        self._measure_fn = B.measurement_step
+        self._measure_fn = B.make_measurement_step(self._kernel)
         return super().eager()
 
     # ----------------------------------------------------------------------------------- set-up
@@ -285,17 +283,10 @@ class ActiveLocalizationEnv(EnvBase):
 
     # ------------------------------------------------------------------------------- dynamics
     def _observe(self, log_belief, robot, targets, z, need_image_mean):
-        p = self.params
         return self._measure_fn(
             log_belief,
             robot,
             z,
-            self._xs,
-            self._ys,
-            self.sensor,
-            p.sigma,
-            p.area_size,
-            p.estimator,
             need_image_mean,
             # The CUDA caching allocator recycles blocks already (and knows about streams).
             self._belief_pool.get(log_belief.shape) if self.device.type == "cpu" else None,
@@ -378,64 +369,3 @@ class ActiveLocalizationEnv(EnvBase):
             batch_size=tensordict.batch_size,
             device=self.device,
         )
-
-
-def _own_code(fn):
-    """A copy of ``fn`` with a code object of its own.
-
-    Dynamo keeps compiled graphs, and its recompile limit (8), per code object; each env needs
-    two (reset without the image mean, step with it) for its shapes, so envs sharing one code
-    object would fall back to eager from the fifth env on.
-    """
-    return types.FunctionType(
-        fn.__code__.replace(), fn.__globals__, fn.__name__, fn.__defaults__, fn.__closure__
-    )
-
-
-def _compile_or_eager(device: torch.device, eager):
-    """``measurement_step`` through ``torch.compile``d kernels, else ``eager``.
-
-    On the CPU, :func:`activeloc.belief._run_fused`: per chunk of a few envs one kernel for the
-    field (the sensor's ``fused_field``) and one for update, normalize, estimate and image, so
-    every pass of a chunk stays in cache. Elsewhere :func:`activeloc.belief._measure_chunk` on
-    the whole batch in one call (one launch; GPU memory bandwidth is the bound).
-
-    Falls back to ``eager`` (with a warning) if compiling is unavailable or fails at the first
-    call. ``dynamic=False``: each env calls its kernels with one shape, and a static kernel is the
-    fastest. ``realize_opcount_threshold``: by default inductor inlines the long wrapped-residual
-    expression into every pass that reads the updated belief (max, normalize, argmax, image), so
-    it runs once per pass; realizing it once made the compiled CPU step 1.3-1.5x faster
-    (measured on 2 cores, B = 64-128, m = 4, bearing).
-    """
-    try:
-        import torch._inductor.config as inductor_config
-
-        options = {}
-        if hasattr(inductor_config, "realize_opcount_threshold"):
-            options["realize_opcount_threshold"] = 4
-
-        def comp(fn, **kw):
-            return torch.compile(_own_code(fn), dynamic=False, **kw)
-
-        if device.type == "cpu":
-            fn = functools.partial(
-                B._run_fused, comp(B._fused_field), comp(B._measure_into, options=options)
-            )
-        else:
-            fn = functools.partial(B._run_chunks, comp(B._measure_chunk, options=options), math.inf)
-    except Exception as err:  # no compiler backend on this platform
-        warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=3)
-        return eager
-    state = {"fn": fn}
-
-    def call(*args):
-        try:
-            return state["fn"](*args)
-        except Exception as err:  # e.g. no C++ compiler for inductor at first call
-            if state["fn"] is eager:
-                raise
-            warnings.warn(f"torch.compile failed ({err}); using eager mode", stacklevel=3)
-            state["fn"] = eager
-            return eager(*args)
-
-    return call

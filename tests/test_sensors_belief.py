@@ -318,14 +318,13 @@ def test_measurement_step_bundles_update_estimate_and_image():
     robot = torch.tensor([[1.0, 1.0], [4.0, 2.0]])
     z = torch.tensor([[0.3, 1.2], [2.0, -2.5]])
     prior = B.uniform_log_belief((2,), 2, 10)
-    lb, est, img_mean = B.measurement_step(
-        prior, robot, z, xs, xs, sensor, 0.2, 5.0, "argmax", True
-    )
+    config = B.KernelConfig(sensor, noise_std=0.2, area_size=5.0, grid_size=10)
+    lb, est, img_mean = B.measurement_step(config, prior, robot, z, need_image_mean=True)
     ref = B.update(prior, sensor.log_likelihood(robot, z, xs, xs, 0.2))
     assert torch.allclose(lb, ref, atol=1e-5)
     assert torch.equal(est, B.estimate(lb, 5.0))
     assert torch.allclose(img_mean, B.image_mean(lb))
-    _, _, none = B.measurement_step(prior, robot, z, xs, xs, sensor, 0.2, 5.0)
+    _, _, none = B.measurement_step(config, prior, robot, z)
     assert none is None
     assert np.isfinite(lb.numpy()).all()
 
