@@ -250,43 +250,39 @@ def measurement_step(
     return _run_chunks(_measure_chunk, None, config, log_belief, robot, z, need_image_mean, out)
 
 
-def make_measurement_step(config: KernelConfig, compile: bool = False):
+def make_measurement_step(config: KernelConfig, compile: bool | str = False):
     """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
     need_image_mean=False, out=None)`` with the same returns.
 
-    ``compile=True`` runs it through ``torch.compile``d kernels. On the CPU, per chunk of a few
-    envs (about 2**20 cells), one kernel writes the field (the sensor's ``fused_field``) and one
-    updates, max-normalizes, estimates and sums the image into the chunk's slice of the output,
-    so that every pass of a chunk stays in cache. Elsewhere one kernel takes the whole batch
-    (one launch; GPU memory bandwidth is the bound). The kernels are static-shape: each env calls
-    them with one shape (two graphs, with and without the image mean). Falls back to the eager
-    step, with a warning, where compiling is unavailable or fails at the first call.
+    ``compile=False``: the torch step above. ``compile=True``: on the CPU, the C++ kernel of
+    :mod:`activeloc.belief_cpu` (field, update, max-normalize, argmax and image in two passes
+    over each target's plane) for the sensors it implements (:func:`_kernel_kinds`: bearing and
+    range), else ``torch.compile``d kernels per chunk of a few envs; on other devices one
+    ``torch.compile``d kernel for the whole batch (one launch; memory bandwidth is the bound).
+    ``compile="auto"``: the C++ kernel where it serves the sensor on the CPU, else the torch
+    step. Results agree with the torch step within rounding (the bearing field of the compiled
+    paths is :func:`~activeloc.sensors.poly_atan2`). Falls back to the torch step, with a
+    warning, where compiling is unavailable or fails at the first call.
     """
     eager = functools.partial(measurement_step, config)
+    cpu = torch.device(config.centers.device).type == "cpu"
+    kernel = cpu and _kernel_kinds(config.sensor) is not None
+    if compile == "auto":
+        compile = kernel
+    elif not isinstance(compile, bool):
+        raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
     if not compile:
         return eager
     try:
-        import torch._inductor.config as inductor_config
+        if kernel:
+            from activeloc import belief_cpu
 
-        options = {}
-        # By default inductor inlines the long residual expression into every pass that reads
-        # the updated belief (max, normalize, argmax, image), recomputing it once per pass.
-        if hasattr(inductor_config, "realize_opcount_threshold"):
-            options["realize_opcount_threshold"] = 4
-
-        def comp(fn, **kw):
-            return torch.compile(_own_code(fn), dynamic=False, **kw)
-
-        if torch.device(config.centers.device).type == "cpu":
-            fn = functools.partial(
-                _run_fused, comp(_fused_field), comp(_measure_into, options=options), config
-            )
+            belief_cpu.cpu_kernel()  # build (or load) now, so that a failure falls back here
+            fn = functools.partial(_run_cpu_kernel, config)
         else:
-            fn = functools.partial(
-                _run_chunks, comp(_measure_chunk, options=options), math.inf, config
-            )
-    except Exception as err:  # no compiler backend on this platform
-        warnings.warn(f"torch.compile unavailable ({err}); using eager mode", stacklevel=2)
+            fn = _inductor_step(config, cpu)
+    except Exception as err:  # no compiler on this platform
+        warnings.warn(f"compiling the belief kernel failed ({err}); using eager mode", stacklevel=2)
         return eager
     state = {"fn": fn}
 
@@ -301,6 +297,26 @@ def make_measurement_step(config: KernelConfig, compile: bool = False):
             return eager(log_belief, robot, z, need_image_mean, out)
 
     return step
+
+
+def _inductor_step(config: KernelConfig, cpu: bool):
+    """The ``torch.compile``d step: per chunk of a few envs on the CPU, whole batch elsewhere."""
+    import torch._inductor.config as inductor_config
+
+    options = {}
+    # By default inductor inlines the long residual expression into every pass that reads the
+    # updated belief (max, normalize, argmax, image), recomputing it once per pass.
+    if hasattr(inductor_config, "realize_opcount_threshold"):
+        options["realize_opcount_threshold"] = 4
+
+    def comp(fn, **kw):
+        return torch.compile(_own_code(fn), dynamic=False, **kw)
+
+    if cpu:
+        return functools.partial(
+            _run_fused, comp(_fused_field), comp(_measure_into, options=options), config
+        )
+    return functools.partial(_run_chunks, comp(_measure_chunk, options=options), math.inf, config)
 
 
 def _own_code(fn):
@@ -495,3 +511,54 @@ def _run_fused(field_fn, kernel, config, log_belief, robot, z, need_image_mean, 
         if img is not None:
             img[s] = img_s
     return _batch_shaped(new, est, img, log_belief.shape, batch)
+
+
+def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean, out=None):
+    """:func:`measurement_step` through the C++ kernel of :mod:`activeloc.belief_cpu` (CPU).
+
+    The field comes from the kernel (the bearing's polynomial atan2 of
+    :meth:`~activeloc.sensors.SensorModel.fused_field`), so the results are the compiled step's:
+    within rounding of the eager step's.
+    """
+    from activeloc import belief_cpu
+
+    kinds = _kernel_kinds(config.sensor)
+    if kinds is None:
+        raise ValueError(f"the CPU kernel has no field and residual for {config.sensor!r}")
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
+    lb, robots, zs = lb.contiguous(), robots.contiguous(), zs.contiguous()
+    n, m = lb.shape[0], lb.shape[1]
+    new, est, img = _chunk_outputs(lb, need_image_mean, out)
+    cells = torch.empty((n, m, 2), dtype=torch.int64)
+    belief_cpu.measure(
+        lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds, need_image_mean
+    )
+    if config.estimator == "argmax":
+        est = _cell_centres(cells[..., 0], cells[..., 1], config.area_size / lb.shape[-1], lb.dtype)
+    else:
+        est = estimate(new, config.area_size, config.estimator)
+    return _batch_shaped(new, est, img, log_belief.shape, batch)
+
+
+def _kernel_kinds(sensor: SensorModel) -> tuple[int, bool] | None:
+    """The C++ kernel's (field kind, periodic residual) for ``sensor``, or None if it has none.
+
+    Read from the methods the sensor class uses, not its name: the bearing's fused field and
+    wrapped residual (1, True), the range's field with the base class's residual (2, False).
+    A sensor that overrides either gets None (and the torch kernels).
+    """
+    from activeloc.sensors import BearingSensor, RangeSensor
+
+    cls = type(sensor)
+    if (cls.fused_field, cls.squared_residual) == (
+        BearingSensor.fused_field,
+        BearingSensor.squared_residual,
+    ):
+        return 1, True
+    if (cls.field, cls.fused_field, cls.squared_residual) == (
+        RangeSensor.field,
+        SensorModel.fused_field,
+        SensorModel.squared_residual,
+    ):
+        return 2, False
+    return None

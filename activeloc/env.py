@@ -40,6 +40,9 @@ AUTHORS_CONVENTIONS = {"estimator": "corner", "measure_at_reset": False, "clamp_
 # Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
 # temporaries; used to refuse grids that cannot fit before anything is allocated.
 _WORKING_COPIES = 3
+# Belief cells (B m G^2) from which a CPU env uses the C++ belief kernel by default: 27 envs at
+# m = 4, G = 200. Smaller envs (all the tests' tiny ones) keep the eager torch step.
+_AUTO_KERNEL_CELLS = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -164,8 +167,10 @@ class ActiveLocalizationEnv(EnvBase):
         print(td["next", "localization_error"][:, -1].mean())
 
     Args: the fields of :class:`EnvParams` as keywords, plus ``batch_size`` (default ``()``),
-    ``device``, ``seed`` and ``compile`` (``torch.compile`` the belief update; falls back to eager
-    with a warning where compiling is unavailable).
+    ``device``, ``seed`` and ``compile`` (compiled belief kernels, see :meth:`compile`; falls
+    back to eager with a warning where compiling is unavailable). Without ``compile``, a CPU env
+    with at least 2**22 belief cells (B m G^2) uses the C++ CPU kernel when it serves the
+    sensor, smaller ones the eager torch step; :meth:`eager` forces the torch step.
     """
 
     _param_names = tuple(f.name for f in fields(EnvParams))
@@ -200,7 +205,7 @@ class ActiveLocalizationEnv(EnvBase):
         self._kernel = B.KernelConfig(
             self.sensor, p.sigma, p.area_size, p.grid_size, p.estimator, device=self.device
         )
-        self._measure_fn = B.make_measurement_step(self._kernel)
+        self._measure_fn = B.make_measurement_step(self._kernel, compile=self._default_compile())
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.
@@ -216,9 +221,10 @@ class ActiveLocalizationEnv(EnvBase):
 
         TorchRL's env metaclass takes the constructor's ``compile=`` for itself and calls this
         method after ``__init__`` (TorchRL's own version would compile the whole
-        ``step_and_maybe_reset`` and leave ``step`` eager). Here the belief kernels are
-        compiled (see :func:`activeloc.belief.make_measurement_step`): on the CPU per chunk of a
-        few envs, elsewhere on the whole batch. Returns ``self``; :meth:`eager` undoes it.
+        ``step_and_maybe_reset`` and leave ``step`` eager). Here the belief step is compiled
+        (see :func:`activeloc.belief.make_measurement_step`): on the CPU the C++ kernel for the
+        bearing and range sensors, else ``torch.compile``d kernels. Returns ``self``;
+        :meth:`eager` undoes it.
         """
         if kwargs:
             raise TypeError(f"compile() takes no options in this env, got {sorted(kwargs)}")
@@ -226,9 +232,16 @@ class ActiveLocalizationEnv(EnvBase):
         return self
 
     def eager(self):
-        """Go back to the eager belief kernel (the default); returns ``self``."""
+        """Use the eager torch belief kernel; returns ``self``."""
         self._measure_fn = B.make_measurement_step(self._kernel)
         return super().eager()
+
+    def _default_compile(self):
+        # The C++ CPU kernel costs no per-env compile (built once per machine, ~1 s), so it is
+        # the default where the beliefs are large enough for the step's speed to matter.
+        p = self.params
+        cells = math.prod(self.batch_size) * p.num_targets * p.grid_size**2
+        return "auto" if cells >= _AUTO_KERNEL_CELLS else False
 
     # ----------------------------------------------------------------------------------- set-up
     def _check_memory(self):

@@ -80,6 +80,64 @@ class NumpyEnv:
         return -float(img.mean())
 
 
+class AuthorsStep:
+    """The authors' per-step work for one env, written in torch: the headline reference.
+
+    Like their env: a linear-space histogram per target; per step one atan2 (bearing) or hypot
+    (range) field of the grid relative to the robot, shared by the targets, then per target the
+    exp likelihood of the (wrapped) residual, the multiply into the histogram, the
+    max-normalize and the argmax estimate. A new episode (flat histograms) every ``max_steps``.
+    """
+
+    def __init__(self, num_targets: int, sensor: str, grid_size: int, max_steps: int = 50):
+        self.sensor, self.G, self.sigma, self.max_steps = (
+            sensor,
+            grid_size,
+            SIGMA[sensor],
+            max_steps,
+        )
+        self.gen = torch.Generator().manual_seed(0)
+        centres = (torch.arange(grid_size, dtype=torch.float32) + 0.5) * (AREA / grid_size)
+        self.Y, self.X = torch.meshgrid(centres, centres, indexing="ij")  # row y, column x
+        self.m = num_targets
+        self._new_episode()
+
+    def _new_episode(self):
+        self.targets = torch.rand(self.m, 2, generator=self.gen) * (AREA / 2) + AREA / 4
+        self.robot = torch.tensor([1.0, 1.0])
+        self.hist = torch.ones(self.m, self.G, self.G)
+        self.t = 0
+
+    def step(self, heading: float):
+        if self.t >= self.max_steps:
+            self._new_episode()
+        move = STEP * torch.tensor([math.cos(heading), math.sin(heading)])
+        p = (self.robot + move).clamp(0.0, AREA)
+        d = self.targets - p
+        noise = self.sigma * torch.randn(self.m, generator=self.gen)
+        dx, dy = self.X - p[0], self.Y - p[1]
+        if self.sensor == "bearing":
+            z = torch.remainder(torch.atan2(d[:, 1], d[:, 0]) + noise + math.pi, 2 * math.pi)
+            z = z - math.pi
+            field = torch.atan2(dy, dx)
+        else:
+            z = d.norm(dim=1) + noise
+            field = torch.hypot(dx, dy)
+        est = torch.empty(self.m, 2)
+        for i in range(self.m):
+            r = field - z[i]
+            if self.sensor == "bearing":
+                r = torch.remainder(r + math.pi, 2 * math.pi) - math.pi
+            h = self.hist[i] * torch.exp(-(r * r) / (2 * self.sigma**2))
+            h = h / h.max()
+            self.hist[i] = h
+            row, col = divmod(int(h.argmax()), self.G)
+            est[i, 0], est[i, 1] = (col + 0.5) * AREA / self.G, (row + 0.5) * AREA / self.G
+        self.error = (est - self.targets).norm(dim=1)
+        self.robot = p
+        self.t += 1
+
+
 def _sync(device: str):
     if device.startswith("cuda"):
         torch.cuda.synchronize()
@@ -88,7 +146,7 @@ def _sync(device: str):
 class Ours:
     """One ActiveLocalizationEnv stepped in a loop; each :meth:`measure` returns env-steps/s."""
 
-    def __init__(self, device, sensor, m, B, G, reward, compiled, steps, seed=0):
+    def __init__(self, device, sensor, m, B, G, reward, impl, steps, seed=0):
         self.env = ActiveLocalizationEnv(
             m,
             sensor,
@@ -97,8 +155,10 @@ class Ours:
             grid_size=G,
             reward=reward,
             seed=seed,
-            compile=compiled,
+            compile=impl == "compiled",
         )
+        if impl == "eager":
+            self.env.eager()
         self.device, self.B, self.steps = device, B, steps
         self.gen = torch.Generator(device=device).manual_seed(seed)
         self.td = self.env.reset()
@@ -128,18 +188,30 @@ class Ours:
         return self.B * self.steps / (time.perf_counter() - start)
 
 
-def numpy_rate(sensor: str, m: int, G: int, steps: int, repeats: int) -> float:
-    env = NumpyEnv(m, sensor, G)
-    headings = np.random.default_rng(1).uniform(-math.pi, math.pi, 1000)
-    for k in range(3):
-        env.step(headings[k])
-    rates = []
-    for r in range(repeats):
+class Reference:
+    """A single-env reference (:class:`AuthorsStep` or :class:`NumpyEnv`) stepped in a loop."""
+
+    def __init__(self, env, steps: int, flush_denormal: bool = False):
+        self.env, self.steps, self.flush = env, steps, flush_denormal
+        self.headings = np.random.default_rng(1).uniform(-math.pi, math.pi, 1000)
+        self.k, self.first_call = 0, None
+        self._advance(3)
+
+    def _advance(self, n: int):
+        for _ in range(n):
+            self.env.step(float(self.headings[self.k % len(self.headings)]))
+            self.k += 1
+
+    def measure(self) -> float:
+        # Denormals: x86 cores slow down on them, and a linear histogram is full of them; the
+        # reference is timed with them flushed to zero, the faster of the two (then torch's
+        # default, no flushing, is restored for the other rows).
+        torch.set_flush_denormal(self.flush)
         start = time.perf_counter()
-        for k in range(steps):
-            env.step(headings[(r * steps + k) % len(headings)])
-        rates.append(steps / (time.perf_counter() - start))
-    return statistics.median(rates)
+        self._advance(self.steps)
+        rate = self.steps / (time.perf_counter() - start)
+        torch.set_flush_denormal(False)
+        return rate
 
 
 class Floor:
@@ -160,34 +232,37 @@ class Floor:
         return self.B * self.steps / (time.perf_counter() - start)
 
 
-def run_config(args, device, sensor, m, B, rewards, np_rate):
-    """All variants of one (device, sensor, m, B), interleaved over the repeats -> table rows."""
-    variants = {("floor", "-"): Floor(device, m, B, args.grid, args.steps)}
+def run_config(args, device, sensor, m, B, rewards, refs):
+    """All variants of one (device, sensor, m, B) and the references, interleaved -> rows."""
+    variants = dict(refs)
+    variants[("floor", "-")] = Floor(device, m, B, args.grid, args.steps)
     for reward in rewards:
         for impl in args.impls:
             torch._dynamo.reset()  # compile time and recompile limits per configuration
             variants[(impl, reward)] = Ours(
-                device, sensor, m, B, args.grid, reward, impl == "compiled", args.steps
+                device, sensor, m, B, args.grid, reward, impl, args.steps
             )
     rates = {key: [] for key in variants}
     for _ in range(args.repeats):
         for key, v in variants.items():
             rates[key].append(v.measure())
-    floor = statistics.median(rates[("floor", "-")])
+    med = {key: statistics.median(r) for key, r in rates.items()}
     rows = []
     for (impl, reward), v in variants.items():
-        rate = statistics.median(rates[(impl, reward)])
+        rate = med[(impl, reward)]
+        ref = impl in ("authors", "numpy")
         rows.append(
             dict(
-                device=device,
+                device="cpu" if ref else device,
                 sensor=sensor,
                 m=m,
-                B=B,
+                B=1 if ref else B,
                 reward=reward,
                 impl=impl,
                 rate=rate,
-                x_numpy=rate / np_rate,
-                x_floor=rate / floor,
+                x_authors=rate / med[("authors", "-")],
+                x_numpy=rate / med[("numpy", "belief")],
+                x_floor=None if ref else rate / med[("floor", "-")],
                 first=v.first_call,
                 spread=(max(rates[(impl, reward)]) - min(rates[(impl, reward)])) / rate,
             )
@@ -201,14 +276,17 @@ COLUMNS = (
     ("m", 2, "{}"),
     ("B", 5, "{}"),
     ("reward", 6, "{}"),
-    ("impl", 13, "{}"),
-    ("rate", 11, "{:,.0f}"),
+    ("impl", 8, "{}"),
+    ("rate", 9, "{:,.0f}"),
+    ("x_authors", 9, "{:.1f}"),
     ("x_numpy", 8, "{:.1f}"),
     ("x_floor", 8, "{:.3f}"),
     ("first", 9, "{:.2f}"),
     ("spread", 6, "{:.0%}"),
 )
-HEADER = dict(rate="steps/s", x_numpy="x numpy", x_floor="/ floor", first="first (s)")
+HEADER = dict(
+    rate="steps/s", x_authors="x authors", x_numpy="x numpy", x_floor="/ floor", first="first (s)"
+)
 
 
 def print_row(row: dict, header: bool = False):
@@ -243,20 +321,13 @@ def parse_args():
     ap.add_argument(
         "--device", nargs="+", help="cpu and/or cuda (default: cpu, plus cuda if present)"
     )
-    group = ap.add_mutually_exclusive_group()
-    group.add_argument(
-        "--compile",
+    ap.add_argument(
+        "--impl",
         dest="impls",
-        action="store_const",
-        const=["compiled"],
-        help="only the torch.compile'd env (compile=True)",
-    )
-    group.add_argument(
-        "--no-compile",
-        dest="impls",
-        action="store_const",
-        const=["eager"],
-        help="only the eager env (the default env)",
+        nargs="+",
+        choices=["default", "eager", "compiled"],
+        help="default: the env as constructed; eager: env.eager() (the torch step); compiled: "
+        "compile=True (default: all three; --quick: default and eager)",
     )
     ap.add_argument("--steps", type=int, default=10, help="timed env steps per repeat")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; medians reported")
@@ -268,10 +339,11 @@ def parse_args():
         help="headline only: cpu, bearing, m=4, B=256, belief and error, 5 steps",
     )
     args = ap.parse_args()
-    args.impls = args.impls or ["eager", "compiled"]
     if args.quick:
+        args.impls = args.impls or ["default", "eager"]
         args.batch, args.targets, args.sensor = [256], [4], ["bearing"]
         args.device, args.reward, args.steps = args.device or ["cpu"], ["belief", "error"], 5
+    args.impls = args.impls or ["default", "eager", "compiled"]
     if args.device is None:
         args.device = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     if args.batch is None:
@@ -296,25 +368,18 @@ def main():
         batches = args.batch + ([4096] if device == "cuda" and 4096 not in args.batch else [])
         for sensor in args.sensor:
             for m in args.targets:
-                np_rate = numpy_rate(sensor, m, args.grid, max(3, args.steps), args.repeats)
-                print_row(
-                    dict(
-                        device="cpu",
-                        sensor=sensor,
-                        m=m,
-                        B=1,
-                        reward="belief",
-                        impl="numpy",
-                        rate=np_rate,
-                        x_numpy=1.0,
-                    )
-                )
                 for B in batches:
+                    refs = {
+                        ("authors", "-"): Reference(
+                            AuthorsStep(m, sensor, args.grid), args.steps, True
+                        ),
+                        ("numpy", "belief"): Reference(NumpyEnv(m, sensor, args.grid), args.steps),
+                    }
                     case = dict(device=device, sensor=sensor, m=m, B=B)
                     rewards = list(args.reward)
                     if case == HEADLINE and "error" not in rewards:
                         rewards.append("error")
-                    for row in run_config(args, device, sensor, m, B, rewards, np_rate):
+                    for row in run_config(args, device, sensor, m, B, rewards, refs):
                         print_row(row)
 
 

@@ -189,3 +189,102 @@ def test_recipe_env_compile_reaches_the_train_and_eval_envs():
     assert T.env_kwargs(cfg)["compile"] is True
     ev = T._eval_config(cfg, episodes=2, seed=0, device="cpu")
     assert ev.compile is True and "compile" not in ev.env_kwargs
+
+
+def _mid_episode(sensor, batch, grid, steps=5):
+    env = ActiveLocalizationEnv(
+        num_targets=3, sensor=sensor, grid_size=grid, batch_size=(batch,), seed=4
+    )
+    torch.manual_seed(2)
+    td = env.reset()
+    for _ in range(steps):
+        td = env.step(td.set("action", env.action_spec.rand()))["next"]
+    return env, td["log_belief"], td["robot_position"], td["measurement"]
+
+
+def _fused_reference(cfg, lb, robot, z, need_image):
+    """The eager torch step on the compiled kernels' field (the polynomial atan2)."""
+    from activeloc import belief as B
+
+    lb_flat, robots, zs, _ = B._flat_inputs(lb, robot, z)
+    new, est, img = B._measure_field(cfg, lb_flat, cfg.field(robots, fused=True), zs, need_image)
+    return new.view(lb.shape), est, img
+
+
+def _assert_kernel_matches(got, want, need_image):
+    # Same formulas in the same order; the field may differ by an ulp (hypot vs sqrt, FMA).
+    torch.testing.assert_close(got[0], want[0], rtol=0, atol=2e-4)
+    assert (got[0] == 0).sum() == (want[0] == 0).sum()  # one peak per target, normalized to 0
+    gap = (got[1] - want[1]).abs()
+    assert (gap > 1e-5).float().mean() < 0.05  # a near tie may flip to a neighbouring cell
+    if need_image:
+        torch.testing.assert_close(got[2], want[2], rtol=2e-5, atol=0)
+    else:
+        assert got[2] is None
+
+
+@pytest.mark.parametrize("sensor", ["bearing", "range"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_cpu_kernel_matches_the_torch_step(sensor, threads):
+    from activeloc import belief as B
+
+    pytest.importorskip("activeloc.belief_cpu").cpu_kernel()
+    env, lb, robot, z = _mid_episode(sensor, batch=7, grid=40)
+    cfg = env._kernel
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        for need_image in (True, False):
+            want = _fused_reference(cfg, lb, robot, z, need_image)
+            got = B._run_cpu_kernel(cfg, lb, robot, z, need_image)
+            _assert_kernel_matches(got, want, need_image)
+            eager = B.measurement_step(cfg, lb, robot, z, need_image)
+            torch.testing.assert_close(got[0], eager[0], rtol=0, atol=2e-3)
+    finally:
+        torch.set_num_threads(old)
+    # The input is left alone and a recycled output buffer is filled in place.
+    before = lb.clone()
+    out = torch.empty_like(lb)
+    got = B._run_cpu_kernel(cfg, lb, robot, z, True, out)
+    assert got[0].data_ptr() == out.data_ptr() and torch.equal(lb, before)
+
+
+def test_cpu_kernel_image_mean_skips_only_cells_below_the_float_range():
+    from activeloc import belief as B
+
+    pytest.importorskip("activeloc.belief_cpu").cpu_kernel()
+    # A belief with whole rows far below log(tiny) next to rows near the peak, and one with
+    # every cell at the peak: the image mean must follow the eager image in both.
+    env, lb, robot, z = _mid_episode("bearing", batch=2, grid=32, steps=1)
+    lb = lb.clone()
+    lb[0, :, :20] = -500.0
+    lb[1] = 0.0
+    far = torch.full_like(z, 3.0)
+    for zz in (z, far):
+        want = _fused_reference(env._kernel, lb, robot, zz, True)
+        got = B._run_cpu_kernel(env._kernel, lb, robot, zz, True)
+        _assert_kernel_matches(got, want, True)
+
+
+def test_cpu_kernel_serves_only_the_fields_and_residuals_it_implements():
+    from activeloc import belief as B
+    from activeloc.sensors import RangeSensor
+
+    class Squashed(RangeSensor):  # a residual the C++ kernel does not implement
+        def squared_residual(self, field, z):
+            return (field - z).tanh().square()
+
+    assert B._kernel_kinds(BearingSensor()) == (1, True)
+    assert B._kernel_kinds(RangeSensor()) == (2, False)
+    assert B._kernel_kinds(Squashed()) is None
+    cfg = B.KernelConfig(Squashed(), noise_std=1.0, area_size=4.0, grid_size=8)
+    prior = B.uniform_log_belief((2,), 1, 8)
+    with pytest.raises(ValueError, match="CPU kernel"):
+        B._run_cpu_kernel(cfg, prior, torch.zeros(2, 2), torch.ones(2, 1), False)
+    # The compiled step falls back to the torch kernels for it, with the same results.
+    step = B.make_measurement_step(cfg, compile=True)
+    got, want = (
+        step(prior, torch.zeros(2, 2), torch.ones(2, 1)),
+        B.measurement_step(cfg, prior, torch.zeros(2, 2), torch.ones(2, 1)),
+    )
+    torch.testing.assert_close(got[0], want[0])
