@@ -1,24 +1,24 @@
-"""Env throughput: env-steps/s of ActiveLocalizationEnv next to two references from the same run.
+"""Env throughput: env-steps/s of ActiveLocalizationEnv next to three references from the same run.
 
 Every row times the full ``env.step`` through TorchRL (move, measure, belief update, estimate,
 error, reward, tensordict bookkeeping) on a random heading per env, after a reset and a warm-up,
-for ``B`` batched envs. The references, measured in the same process right before:
+for ``B`` batched envs. The references, measured interleaved with our rows:
 
-* ``numpy``: one env written the way one would without batching (:class:`NumpyEnv`): per target
-  an atan2 / hypot over the grid, the wrapped residual, the log-likelihood add, max-normalize,
-  argmax estimate, image sum / normalize and its mean as reward. float32, like ours.
+* ``authors`` (the headline reference): the authors' per-step work for one env written in torch
+  (:class:`AuthorsStep`): one atan2 / hypot field of the grid per step, then per target the exp
+  likelihood, the multiply into a linear histogram, the max-normalize and the argmax.
+* ``numpy``: one env in plain NumPy with a field per target (:class:`NumpyEnv`), slower.
 * ``floor``: ``x.add_(1)`` over a tensor of the belief's size (B, m, G, G) on the same device:
   one read and one write of the belief, the least memory traffic an env step can have.
 
-``x numpy`` is ours / numpy in env-steps/s, ``/ floor`` ours / floor. Medians over ``--repeats``
-rounds that interleave all variants of a configuration, so that the ratios come from the same
-moments of a noisy, shared machine. ``first call`` is the wall time of the first step after
-reset (for ``compiled`` that includes compiling the step kernel; the reset's kernel is compiled
-before it).
+``x authors`` / ``x numpy`` are this row's env-steps/s over the reference's, ``/ floor`` over the
+floor's. Medians over ``--repeats`` rounds that interleave every variant of a configuration, so
+that the ratios come from the same moments of a noisy, shared machine. ``first call`` is the
+wall time of the first step after reset.
 
     python benchmarks/env_throughput.py --quick            # the headline case only
     python benchmarks/env_throughput.py                    # the full grid (tens of minutes)
-    python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --no-compile
+    python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --impl eager
 """
 
 from __future__ import annotations
