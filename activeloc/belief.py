@@ -525,8 +525,14 @@ def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean, out=None):
     kinds = _kernel_kinds(config.sensor)
     if kinds is None:
         raise ValueError(f"the CPU kernel has no field and residual for {config.sensor!r}")
+    if log_belief.dtype != torch.float32 or log_belief.device.type != "cpu":
+        raise ValueError(
+            f"the CPU kernel takes a float32 CPU belief, got {log_belief.dtype} on "
+            f"{log_belief.device}"
+        )
     lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
-    lb, robots, zs = lb.contiguous(), robots.contiguous(), zs.contiguous()
+    lb = lb.contiguous()
+    robots, zs = robots.to(torch.float32).contiguous(), zs.to(torch.float32).contiguous()
     n, m = lb.shape[0], lb.shape[1]
     new, est, img = _chunk_outputs(lb, need_image_mean, out)
     cells = torch.empty((n, m, 2), dtype=torch.int64)
