@@ -246,7 +246,7 @@ def measure_variant(args, B: int, reward: str, impl: str, log: Log) -> dict:
     torch.compiler.reset()  # compile time and recompile limits per variant, as env_throughput
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        bench = Ours("cuda", SENSOR, TARGETS, B, GRID, reward, impl == "compiled", args.steps)
+        bench = Ours("cuda", SENSOR, TARGETS, B, GRID, reward, impl, args.steps)
         rates = [bench.measure() for _ in range(args.repeats)]
     # The compiled env falls back to eager with a warning: such a row must not pass as compiled.
     row["warnings"] = sorted({str(w.message).splitlines()[0] for w in caught})[:5]
