@@ -60,11 +60,15 @@ __all__ = [
     "heading_spec",
     "tanh_spec",
     "WrapHeading",
+    "Atan2Heading",
+    "wraps_heading",
+    "HEADINGS",
 ]
 
 OBS_KINDS = ("image", "multimodal")
 ENCODERS = ("small_cnn", "resnet34")
 IMAGE_DTYPES = ("uint8", "float32")
+HEADINGS = ("tanh", "atan2")
 
 
 @dataclass(frozen=True)
@@ -80,6 +84,10 @@ class ModelSpec:
     encoder_hidden: tuple = (256, 256)  # the two hidden layers of the three FC layers
     hidden: tuple = (256, 256)  # actor / critic MLP heads
     heading_scale: float = 1.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
+    # TD3 actor's output: "tanh" (wrap(k pi tanh(u)), the paper's with k = 1) or "atan2" (two
+    # outputs (x, y), heading = atan2(y, x): no seam and no saturation). Files without the
+    # field were all "tanh".
+    heading: str = "tanh"
     area_size: float = 20.0  # L: positions are fed as p / L
     sensor: str = "bearing"
     num_targets: int = 2  # the multimodal vector's size depends on it; the image does not
@@ -112,6 +120,8 @@ class ModelSpec:
             fail("area_size", "a finite number > 0")
         if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
             fail("heading_scale", "a number in [1, 4]")
+        if self.heading not in HEADINGS:
+            fail("heading", f"one of {list(HEADINGS)}")
 
     @property
     def obs_keys(self) -> list[str]:
@@ -147,8 +157,12 @@ def heading_spec(device=None) -> Bounded:
 
 
 def tanh_spec(spec: ModelSpec, device=None) -> Bounded:
-    """Range of the actor's tanh before wrapping, [-k pi, k pi]; also the noise clamp range."""
-    k = float(spec.heading_scale)
+    """Range of the actor's tanh before wrapping, [-k pi, k pi]; also the noise clamp range.
+
+    With ``heading="atan2"`` the heading is in (-pi, pi] and only the noise clamp is left:
+    [-2 pi, 2 pi], wide enough never to bind for the noise scales used, then wrapped.
+    """
+    k = float(spec.heading_scale) if spec.heading == "tanh" else 2.0
     return Bounded(-k * math.pi, k * math.pi, shape=(1,), device=device)
 
 
@@ -159,6 +173,18 @@ class WrapHeading(nn.Module):
         from activeloc.sensors import wrap_angle
 
         return wrap_angle(action)
+
+
+class Atan2Heading(nn.Module):
+    """(*B, 2) unnormalized (x, y) -> heading atan2(y, x) (*B, 1) in [-pi, pi]."""
+
+    def forward(self, xy: torch.Tensor) -> torch.Tensor:
+        return torch.atan2(xy[..., 1:], xy[..., :1])
+
+
+def wraps_heading(spec: ModelSpec) -> bool:
+    """Whether actions past +-pi are wrapped back: k > 1, or noise on an atan2 heading."""
+    return spec.heading == "atan2" or spec.heading_scale > 1
 
 
 def _flat_images(image: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
@@ -295,10 +321,19 @@ class VectorCriticNet(nn.Module):
 
 
 def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
-    """Deterministic actor ``td -> td`` writing ``action`` = wrap(k pi tanh(net(obs))) (*B, 1)."""
-    net = ImageActorNet(spec) if spec.obs == "image" else VectorActorNet(spec)
+    """Deterministic actor ``td -> td`` writing ``action`` (*B, 1) in [-pi, pi].
+
+    ``spec.heading="tanh"``: wrap(k pi tanh(net(obs))); ``"atan2"``: the net has two outputs
+    (x, y) and the heading is atan2(y, x).
+    """
+    n_out = 2 if spec.heading == "atan2" else 1
+    net = ImageActorNet(spec, n_out) if spec.obs == "image" else VectorActorNet(spec, n_out)
+    module = TensorDictModule(net.to(device), in_keys=spec.obs_keys, out_keys=["param"])
+    if spec.heading == "atan2":
+        head = TensorDictModule(Atan2Heading(), in_keys=["param"], out_keys=["action"])
+        return TensorDictSequential(module, head)
     parts = [
-        TensorDictModule(net.to(device), in_keys=spec.obs_keys, out_keys=["param"]),
+        module,
         TanhModule(in_keys=["param"], out_keys=["action"], spec=tanh_spec(spec, device)),
     ]
     if spec.heading_scale > 1:
@@ -332,6 +367,10 @@ def make_sac_actor(spec: ModelSpec, device=None, return_log_prob=False) -> Proba
     the critic's (cos, sin) features treat a heading past pi as the same move.
     ``return_log_prob=True`` also writes ``action_log_prob`` (what PPO's ratio needs).
     """
+    if spec.heading != "tanh":
+        raise ValueError(
+            f"model.heading must be 'tanh' for the TanhNormal actor, got {spec.heading!r}"
+        )
     net = ImageActorNet(spec, 2) if spec.obs == "image" else VectorActorNet(spec, 2)
     module = TensorDictModule(
         _Chain(net, NormalParamExtractor()).to(device),

@@ -8,15 +8,17 @@ step) is written in the recipe, ``recipes/td3_image.py``, as TorchRL's sota-impl
 from __future__ import annotations
 
 import torch
-from omegaconf import DictConfig
+import torch.nn.functional as F
+from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss
 
-from activeloc.models import ModelSpec, WrapHeading, tanh_spec
-from activeloc.training.config import check, validate_off_policy
+from activeloc.models import ModelSpec, WrapHeading, tanh_spec, wraps_heading
+from activeloc.sensors import wrap_angle
+from activeloc.training.config import ConfigError, check, validate_off_policy
 
-__all__ = ["validate", "make_loss", "make_exploration", "make_optimizers"]
+__all__ = ["validate", "make_loss", "make_exploration", "make_optimizers", "TD3Update"]
 
 
 def validate(cfg: DictConfig) -> None:
@@ -28,6 +30,10 @@ def validate(cfg: DictConfig) -> None:
     check(cfg, "exploration.std", float, 0)
     check(cfg, "exploration.final_scale", float, 0, 1)
     check(cfg, "exploration.annealing_frames", int, 1)
+    for key in ("optim.compile", "optim.fused"):
+        value = OmegaConf.select(cfg, key, default=False)
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false, got {value!r}")
 
 
 def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss, SoftUpdate]:
@@ -55,8 +61,8 @@ def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss,
 def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSequential:
     """The actor followed by Gaussian heading noise, annealed to ``final_scale`` of ``std``.
 
-    The noise is clamped to the tanh range and then wrapped, so with ``heading_scale > 1`` a
-    noisy heading near +-pi goes round instead of sticking to the bound.
+    The noise is clamped to the tanh range and then wrapped, so with ``heading_scale > 1`` (or
+    the atan2 heading) a noisy heading near +-pi goes round instead of sticking to the bound.
     """
     e = cfg.exploration
     bounds = tanh_spec(spec, next(actor.parameters()).device)
@@ -70,17 +76,159 @@ def make_exploration(cfg: DictConfig, spec: ModelSpec, actor) -> TensorDictSeque
         device=bounds.device,
     )
     parts = [actor, noise]
-    if spec.heading_scale > 1:
+    if wraps_heading(spec):
         parts.append(TensorDictModule(WrapHeading(), in_keys=["action"], out_keys=["action"]))
     return TensorDictSequential(*parts)
 
 
 def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Optimizer]:
-    """``{"actor": Adam, "critic": Adam}`` over the loss's actor and twin-critic parameters."""
+    """``{"actor": Adam, "critic": Adam}`` over the loss's actor and twin-critic parameters.
+
+    ``optim.fused`` (default false) uses Adam's fused kernel (one pass over all parameters)
+    instead of torch's default multi-tensor loop; results agree to float rounding.
+    """
     o = cfg.optim
+    fused = {"fused": True} if OmegaConf.select(cfg, "optim.fused", default=False) else {}
     actor_params = list(loss.actor_network_params.flatten_keys().values())
     critic_params = list(loss.qvalue_network_params.flatten_keys().values())
     return {
-        "actor": torch.optim.Adam(actor_params, lr=o.lr_actor, weight_decay=o.weight_decay),
-        "critic": torch.optim.Adam(critic_params, lr=o.lr_critic, weight_decay=o.weight_decay),
+        "actor": torch.optim.Adam(
+            actor_params, lr=o.lr_actor, weight_decay=o.weight_decay, **fused
+        ),
+        "critic": torch.optim.Adam(
+            critic_params, lr=o.lr_critic, weight_decay=o.weight_decay, **fused
+        ),
     }
+
+
+def _net_params(params, prefix: tuple) -> dict[str, torch.Tensor]:
+    """The nn.Module parameters under ``prefix`` of a TD3Loss parameter tensordict, by the
+    inner network's own names (the same tensor objects the optimizers and checkpoints hold)."""
+    return dict(params.get(prefix).flatten_keys(".").items())
+
+
+class TD3Update:
+    """One TD3 update on :class:`~torchrl.objectives.TD3Loss`'s own parameters, in plain torch.
+
+    ``update(sample, update_actor)`` does a twin-critic step and, when ``update_actor``, an actor
+    step and a soft target update: the same losses as ``TD3Loss.value_loss`` /
+    ``actor_loss`` and ``SoftUpdate.step`` (same noise draw, same reductions), but the networks
+    are called on tensors with ``torch.func.functional_call`` instead of through tensordict
+    modules, each critic on its slice of the stacked twin parameters. The
+    TorchRL path spends most of its time moving tensordicts around (profiled in
+    ``benchmarks/update_speed.py``); this one reads the sample's tensors once.
+
+    The loss object still owns every parameter, so checkpoints (``loss.state_dict()``), the
+    optimizers and the exploration actor see the same tensors. ``compile=True`` wraps the critic
+    and actor steps in ``torch.compile`` (forward, backward, optimizer step and target update).
+    Returns detached losses; nothing here synchronizes with the device.
+    """
+
+    def __init__(self, cfg: DictConfig, spec: ModelSpec, loss: TD3Loss, optimizers: dict):
+        o = cfg.optim
+        self.obs_keys = list(spec.obs_keys)
+        self.actor_net = loss.actor_network[0].module
+        self.critic_net = loss.qvalue_network.module
+        self.actor_params = _net_params(loss.actor_network_params, ("module", "0", "module"))
+        self.target_actor_params = _net_params(
+            loss.target_actor_network_params, ("module", "0", "module")
+        )
+        self.critic_params = _net_params(loss.qvalue_network_params, ("module",))
+        self.num_critics = loss.num_qvalue_nets
+        self.target_critic_params = _net_params(loss.target_qvalue_network_params, ("module",))
+        # SoftUpdate lerps every tensor of the loss's parameter tensordicts (buffers included).
+        self._sources, self._targets = [], []
+        for src, dst in (
+            (loss.actor_network_params, loss.target_actor_network_params),
+            (loss.qvalue_network_params, loss.target_qvalue_network_params),
+        ):
+            s, d = src.flatten_keys(), dst.flatten_keys()
+            for key in s.keys():
+                self._sources.append(s[key].data)
+                self._targets.append(d[key].data)
+        self.optim = optimizers
+        self.atan2 = spec.heading == "atan2"
+        self.wrap = wraps_heading(spec)
+        self.max_action = float(tanh_spec(spec).space.high)
+        self.policy_noise, self.noise_clip = float(o.policy_noise), float(o.noise_clip)
+        self.gamma = float(o.gamma)
+        self.loss_function = o.loss_function
+        self.tau = 1.0 - float(o.target_update_polyak)
+        self._critic_step, self._actor_step = self.critic_step, self.actor_step
+        if OmegaConf.select(cfg, "optim.compile", default=False):
+            self._critic_step = torch.compile(self.critic_step, dynamic=False)
+            self._actor_step = torch.compile(self.actor_step, dynamic=False)
+
+    # -- networks on tensors
+    def _action(self, params, obs) -> torch.Tensor:
+        out = torch.func.functional_call(self.actor_net, params, obs)
+        if self.atan2:
+            return torch.atan2(out[..., 1:], out[..., :1])
+        action = self.max_action * torch.tanh(out)
+        return wrap_angle(action) if self.wrap else action
+
+    def _twin_q(self, params, obs, action) -> torch.Tensor:
+        """(2, *B) values of both critics, each called on its slice of the stacked parameters.
+
+        A loop, not TD3Loss's vmap: vmap of the image critic's convolutions measured ~25%
+        slower on the CPU, and for the MLP the two are even.
+        """
+        return torch.stack(
+            [
+                torch.func.functional_call(
+                    self.critic_net, {k: v[i] for k, v in params.items()}, (*obs, action)
+                )
+                for i in range(self.num_critics)
+            ]
+        ).squeeze(-1)
+
+    def _distance(self, pred, target) -> torch.Tensor:
+        fn = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}[self.loss_function]
+        return fn(pred, target, reduction="none")
+
+    # -- the two steps (compiled as a whole when optim.compile is set)
+    def critic_step(self, obs, action, reward, terminated, next_obs) -> torch.Tensor:
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        with torch.no_grad():
+            next_action = (self._action(self.target_actor_params, next_obs) + noise).clamp(
+                -self.max_action, self.max_action
+            )
+            next_q = self._twin_q(self.target_critic_params, next_obs, next_action).min(0)[0]
+            target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
+        q = self._twin_q(self.critic_params, obs, action)
+        q_loss = self._distance(q, target.expand_as(q)).sum(0).mean()
+        opt = self.optim["critic"]
+        opt.zero_grad(set_to_none=True)
+        q_loss.backward()
+        opt.step()
+        return q_loss.detach()
+
+    def actor_step(self, obs) -> torch.Tensor:
+        critic = {k: v.detach() for k, v in self.critic_params.items()}
+        q = self._twin_q(critic, obs, self._action(self.actor_params, obs))
+        a_loss = -q[0].mean()
+        opt = self.optim["actor"]
+        opt.zero_grad(set_to_none=True)
+        a_loss.backward()
+        opt.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(self._targets, self._sources, self.tau)
+        return a_loss.detach()
+
+    def __call__(self, sample, update_actor: bool) -> dict:
+        obs = tuple(sample[k] for k in self.obs_keys)
+        next_obs = tuple(sample["next", k] for k in self.obs_keys)
+        out = {
+            "train/q_loss": self._critic_step(
+                obs,
+                sample["action"],
+                sample["next", "reward"],
+                sample["next", "terminated"],
+                next_obs,
+            )
+        }
+        if update_actor:
+            out["train/actor_loss"] = self._actor_step(obs)
+        return out

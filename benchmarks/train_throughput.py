@@ -1,0 +1,156 @@
+"""Where a TD3 recipe's time goes: collector, transition selection + buffer, sampling, updates.
+
+    python benchmarks/train_throughput.py                          # both recipes, 6 timed batches
+    python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl torchrl ours
+    python benchmarks/train_throughput.py --obs image model.image_size=48   # config overrides
+
+Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env, noisy actor,
+single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
+``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase by
+phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update),
+``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says),
+``ours+compile`` (``optim.compile=true``). The impls run one after another (not interleaved:
+each owns a collector), so on a shared machine repeat the command and compare the shares.
+
+Prints, per impl, the mean milliseconds per batch of each phase, its share, and frames/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from activeloc import training as T
+from activeloc.models import make_actor, make_critic
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from update_speed import CONFIGS, RECIPES  # noqa: E402
+
+PHASES = ("collect", "extend", "sample", "update", "other")
+
+
+def make_update(impl, cfg, spec, loss, target_updater, optim):
+    if impl == "torchrl":
+
+        def update(sample, update_actor):
+            q_loss, _ = loss.value_loss(sample)
+            optim["critic"].zero_grad(set_to_none=True)
+            q_loss.backward()
+            optim["critic"].step()
+            out = {"train/q_loss": q_loss.detach()}
+            if update_actor:
+                a_loss, _ = loss.actor_loss(sample)
+                optim["actor"].zero_grad(set_to_none=True)
+                a_loss.backward()
+                optim["actor"].step()
+                target_updater.step()
+                out["train/actor_loss"] = a_loss.detach()
+            return out
+
+        return update
+    return T.td3.TD3Update(cfg, spec, loss, optim)
+
+
+def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
+    cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
+    over = [*overrides]
+    if impl == "torchrl":
+        over += ["optim.fused=false", "optim.compile=false"]
+    elif impl == "ours+compile":
+        over += ["optim.compile=true"]
+    else:
+        over += ["optim.compile=false"]
+    cfg.merge_with(OmegaConf.from_dotlist(over))
+    T.validate_config(cfg, obs=obs, algorithm="td3")
+    torch.manual_seed(cfg.seed)
+    device = torch.device("cpu")
+    spec = T.make_model_spec(cfg)
+    env = T.make_train_env(cfg, spec, device)
+    actor, critic = make_actor(spec, device), make_critic(spec, device)
+    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
+    exploration = T.td3.make_exploration(cfg, spec, actor)
+    optim = T.td3.make_optimizers(cfg, loss)
+    update = make_update(impl, cfg, spec, loss, target_updater, optim)
+    fpb = cfg.collector.frames_per_batch
+    cfg.collector.total_frames = fpb * (warmup + batches)
+    cfg.collector.init_random_frames = fpb * warmup
+    collector = T.make_collector(cfg, env, exploration)
+    buffer = T.make_replay_buffer(cfg, device)
+
+    spent = dict.fromkeys(PHASES, 0.0)
+    n_updates, timed = 0, 0
+    it = iter(collector)
+    for i in range(warmup + batches):
+        tic = time.perf_counter()
+        batch = next(it)
+        t_collect = time.perf_counter()
+        exploration[1].step(batch.numel())
+        buffer.extend(T.to_transitions(batch, spec.obs_keys))
+        t_extend = time.perf_counter()
+        t_sample = t_update = 0.0
+        losses = []
+        if i >= warmup - 1:  # the last warm-up batch compiles / warms the update, untimed
+            for _ in range(max(1, round(cfg.optim.utd_ratio * batch.numel()))):
+                a = time.perf_counter()
+                sample = buffer.sample()
+                b = time.perf_counter()
+                n_updates += 1
+                losses.append(update(sample, n_updates % cfg.optim.policy_update_delay == 0))
+                t_sample += b - a
+                t_update += time.perf_counter() - b
+        a = time.perf_counter()
+        if losses:  # the recipe's one sync per batch: the mean loss for the logs
+            torch.stack([d["train/q_loss"] for d in losses]).mean().item()
+        t_other = time.perf_counter() - a
+        if i >= warmup:
+            timed += 1
+            spent["collect"] += t_collect - tic
+            spent["extend"] += t_extend - t_collect
+            spent["sample"] += t_sample
+            spent["update"] += t_update
+            spent["other"] += t_other
+    collector.shutdown()
+    total = sum(spent.values())
+    return {
+        "ms": {k: v / timed * 1e3 for k, v in spent.items()},
+        "share": {k: v / total for k, v in spent.items()},
+        "fps": timed * fpb / total,
+        "updates_per_batch": max(1, round(cfg.optim.utd_ratio * fpb)),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--obs", nargs="+", default=["multimodal", "image"], choices=list(CONFIGS))
+    ap.add_argument(
+        "--impl",
+        nargs="+",
+        default=["torchrl", "ours"],
+        choices=["torchrl", "ours", "ours+compile"],
+    )
+    ap.add_argument("--batches", type=int, default=6, help="timed batches per impl")
+    ap.add_argument("--warmup", type=int, default=8, help="untimed batches that fill the buffer")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("overrides", nargs="*", help="config overrides, key=value")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
+    for obs in args.obs:
+        for impl in args.impl:
+            r = run(obs, impl, args.overrides, args.batches, args.warmup)
+            cells = "  ".join(f"{k} {r['ms'][k]:7.1f} ({r['share'][k]:4.0%})" for k in PHASES)
+            print(
+                f"{obs:<10} {impl:<13} {r['fps']:7.1f} frames/s  ms/batch: {cells}"
+                f"  [{r['updates_per_batch']} updates/batch; load {os.getloadavg()[0]:.2f}]",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()

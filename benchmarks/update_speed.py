@@ -1,0 +1,208 @@
+"""Milliseconds per TD3 update: TorchRL's TD3Loss, a plain-torch reference, and ours.
+
+    python benchmarks/update_speed.py                       # both nets, 1 and 2 threads
+    python benchmarks/update_speed.py --obs multimodal --threads 1 --repeats 7 --updates 100
+
+One update = a twin-critic step and, every ``policy_update_delay`` (2) updates, an actor step
+and a soft target update, on a fixed random batch of ``--batch`` transitions, for the default
+networks of ``recipes/config_multimodal.yaml`` and ``recipes/config_image.yaml`` (256 x 256
+heads; the image net's small CNN at that config's ``image_size``). Variants, timed in
+interleaved repeats so that the ratios compare the same moments of a shared machine:
+
+``torchrl``   the base recipe's update: ``TD3Loss.value_loss`` / ``actor_loss``, Adam (torch's
+              default foreach), ``SoftUpdate.step``.
+``plain``     the reference: the same networks written as plain modules (two critic copies, no
+              vmap, no tensordict), Adam, ``torch._foreach_lerp_`` targets. Written here.
+``ours``      :class:`activeloc.training.td3.TD3Update` (the recipe's update), Adam as the
+              recipe builds it (``optim.fused``).
+``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
+
+Nothing is asserted: speed is a property of the machine, and the machine is shared.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import os
+import statistics
+import time
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from activeloc import training as T
+from activeloc.models import make_actor, make_critic
+from activeloc.sensors import wrap_angle
+
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+CONFIGS = {"multimodal": "config_multimodal.yaml", "image": "config_image.yaml"}
+
+
+def load_cfg(obs: str, batch: int, overrides=()) -> OmegaConf:
+    cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
+    cfg.merge_with(OmegaConf.from_dotlist([f"optim.batch_size={batch}", *overrides]))
+    return cfg
+
+
+def random_batch(spec, batch: int) -> TensorDict:
+    """A replay sample with the keys and dtypes the recipe stores (uint8 images)."""
+    g = torch.Generator().manual_seed(0)
+
+    def obs():
+        if spec.obs == "multimodal":
+            return {"observation": torch.rand(batch, spec.observation_size(), generator=g)}
+        s = spec.image_size
+        image = torch.randint(0, 256, (batch, 1, s, s), generator=g, dtype=torch.uint8)
+        return {"belief_image": image, "robot_position": torch.rand(batch, 2, generator=g) * 20}
+
+    nxt = obs()
+    nxt.update(
+        reward=-torch.rand(batch, 1, generator=g),
+        done=torch.zeros(batch, 1, dtype=torch.bool),
+        terminated=torch.zeros(batch, 1, dtype=torch.bool),
+        truncated=torch.zeros(batch, 1, dtype=torch.bool),
+    )
+    action = (torch.rand(batch, 1, generator=g) * 2 - 1) * math.pi
+    return TensorDict({**obs(), "action": action, "next": nxt}, batch_size=[batch])
+
+
+def build(cfg):
+    spec = T.make_model_spec(cfg)
+    torch.manual_seed(0)
+    actor, critic = make_actor(spec), make_critic(spec)
+    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
+    return spec, actor, critic, loss, target_updater, T.td3.make_optimizers(cfg, loss)
+
+
+def torchrl_update(cfg):
+    """The base commit's recipe update, verbatim in substance."""
+    spec, _, _, loss, target_updater, optim = build(cfg)
+
+    def update(sample, update_actor):
+        q_loss, _ = loss.value_loss(sample)
+        optim["critic"].zero_grad(set_to_none=True)
+        q_loss.backward()
+        optim["critic"].step()
+        if update_actor:
+            a_loss, _ = loss.actor_loss(sample)
+            optim["actor"].zero_grad(set_to_none=True)
+            a_loss.backward()
+            optim["actor"].step()
+            target_updater.step()
+
+    return spec, update
+
+
+def plain_update(cfg):
+    """The reference: the recipe's networks as plain modules, the TD3 update written out."""
+    spec, actor, critic, *_ = build(cfg)
+    o, k_pi = cfg.optim, spec.heading_scale * math.pi
+    actor_net = copy.deepcopy(actor[0].module)
+    critics = [copy.deepcopy(critic.module), copy.deepcopy(critic.module)]
+    targets = [copy.deepcopy(m) for m in (actor_net, *critics)]
+    online = [actor_net, *critics]
+    critic_params = [p for c in critics for p in c.parameters()]
+    opt_a = torch.optim.Adam(actor_net.parameters(), lr=o.lr_actor)
+    opt_c = torch.optim.Adam(critic_params, lr=o.lr_critic)
+    src = [p.data for m in online for p in m.parameters()]
+    dst = [p.data for m in targets for p in m.parameters()]
+    keys = spec.obs_keys
+
+    def policy(net, obs):
+        a = k_pi * torch.tanh(net(*obs))
+        return wrap_angle(a) if spec.heading_scale > 1 else a
+
+    def update(sample, update_actor):
+        obs = [sample[k] for k in keys]
+        nxt = [sample["next", k] for k in keys]
+        a = sample["action"]
+        noise = (torch.randn_like(a) * o.policy_noise).clamp(-o.noise_clip, o.noise_clip)
+        with torch.no_grad():
+            na = (policy(targets[0], nxt) + noise).clamp(-k_pi, k_pi)
+            nq = torch.min(targets[1](*nxt, na), targets[2](*nxt, na))
+            y = sample["next", "reward"] + o.gamma * (~sample["next", "terminated"]) * nq
+        q_loss = sum(F.mse_loss(c(*obs, a), y) for c in critics)
+        opt_c.zero_grad(set_to_none=True)
+        q_loss.backward()
+        opt_c.step()
+        if update_actor:
+            for p in critic_params:
+                p.requires_grad_(False)
+            a_loss = -critics[0](*obs, policy(actor_net, obs)).mean()
+            opt_a.zero_grad(set_to_none=True)
+            a_loss.backward()
+            opt_a.step()
+            for p in critic_params:
+                p.requires_grad_(True)
+            with torch.no_grad():
+                torch._foreach_lerp_(dst, src, 1 - o.target_update_polyak)
+
+    return spec, update
+
+
+def ours_update(cfg):
+    spec, _, _, loss, _, optim = build(cfg)
+    return spec, T.td3.TD3Update(cfg, spec, loss, optim)
+
+
+def time_updates(update, sample, n: int, delay: int) -> float:
+    tic = time.perf_counter()
+    for i in range(n):
+        update(sample, (i + 1) % delay == 0)
+    return (time.perf_counter() - tic) / n * 1e3
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--obs", nargs="+", default=["multimodal", "image"], choices=list(CONFIGS))
+    ap.add_argument("--threads", nargs="+", type=int, default=[1, 2])
+    ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--updates", type=int, default=60, help="timed updates per repeat")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-compile", action="store_true", help="skip the compiled variant")
+    args = ap.parse_args()
+    print(f"load: {os.getloadavg()[0]:.2f} (1 min), torch {torch.__version__}, batch {args.batch}")
+
+    for obs in args.obs:
+        base = load_cfg(obs, args.batch, ["optim.fused=false", "optim.compile=false"])
+        variants = {
+            "torchrl": torchrl_update(base),
+            "plain": plain_update(base),
+            "ours": ours_update(load_cfg(obs, args.batch, ["optim.compile=false"])),
+        }
+        if not args.no_compile:
+            variants["ours+compile"] = ours_update(
+                load_cfg(obs, args.batch, ["optim.compile=true"])
+            )
+        delay = base.optim.policy_update_delay
+        sample = random_batch(variants["torchrl"][0], args.batch)
+        for threads in args.threads:
+            torch.set_num_threads(threads)
+            first = {}
+            for name, (_, update) in variants.items():  # warm-up (and compile) outside the timing
+                tic = time.perf_counter()
+                time_updates(update, sample, 2 * delay, delay)
+                first[name] = time.perf_counter() - tic
+            times = {name: [] for name in variants}
+            for _ in range(args.repeats):
+                for name, (_, update) in variants.items():
+                    times[name].append(time_updates(update, sample, args.updates, delay))
+            med = {name: statistics.median(t) for name, t in times.items()}
+            print(f"\n{obs}, {threads} thread(s), load {os.getloadavg()[0]:.2f}")
+            print(f"{'variant':<14}{'ms/update':>10}{'x plain':>9}{'spread':>8}{'warm-up s':>11}")
+            for name, t in times.items():
+                spread = (max(t) - min(t)) / med[name]
+                print(
+                    f"{name:<14}{med[name]:>10.2f}{med[name] / med['plain']:>9.2f}"
+                    f"{spread:>8.0%}{first[name]:>11.2f}"
+                )
+            print(f"torchrl / ours: {med['torchrl'] / med['ours']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,194 @@
+"""TD3Update (the recipes' update) against TorchRL's TD3Loss, fused and compiled variants, and
+the atan2 heading of the TD3 actor."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+from omegaconf import OmegaConf
+from tensordict import TensorDict
+
+from activeloc import training as T
+from activeloc.models import ModelSpec, make_actor, make_critic, make_sac_actor
+
+ROOT = Path(__file__).resolve().parents[1]
+BASE = {
+    "env": {"num_targets": 2, "sensor": "bearing", "grid_size": 16},
+    "optim": {
+        "batch_size": 16,
+        "lr_actor": 1e-3,
+        "lr_critic": 1e-3,
+        "weight_decay": 0.0,
+        "gamma": 0.95,
+        "loss_function": "l2",
+        "target_update_polyak": 0.9,
+        "policy_update_delay": 2,
+        "policy_noise": 0.4,
+        "noise_clip": 1.0,
+    },
+}
+
+
+def setup(obs, model=(), optim=()):
+    cfg = OmegaConf.create(BASE)
+    cfg.model = {"obs": obs, "image_size": 16, "hidden": [32, 32], **dict(model)}
+    if obs == "image":
+        cfg.model.encoder_hidden = [32, 32]
+        cfg.model.latent_dim = 16
+    cfg.optim.merge_with(dict(optim))
+    spec = T.make_model_spec(cfg)
+    torch.manual_seed(0)
+    actor, critic = make_actor(spec), make_critic(spec)
+    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
+    return cfg, spec, actor, loss, target_updater, T.td3.make_optimizers(cfg, loss)
+
+
+def sample(spec, n=16) -> TensorDict:
+    g = torch.Generator().manual_seed(1)
+
+    def obs():
+        if spec.obs == "multimodal":
+            return {"observation": torch.rand(n, spec.observation_size(), generator=g)}
+        s = spec.image_size
+        return {
+            "belief_image": torch.randint(0, 256, (n, 1, s, s), generator=g, dtype=torch.uint8),
+            "robot_position": torch.rand(n, 2, generator=g) * 20,
+        }
+
+    terminated = torch.rand(n, 1, generator=g) < 0.2
+    nxt = {**obs(), "reward": -torch.rand(n, 1, generator=g), "terminated": terminated}
+    nxt.update(done=terminated.clone(), truncated=torch.zeros(n, 1, dtype=torch.bool))
+    action = (torch.rand(n, 1, generator=g) * 2 - 1) * math.pi
+    return TensorDict({**obs(), "action": action, "next": nxt}, batch_size=[n])
+
+
+def torchrl_update(loss, target_updater, optim, td, update_actor):
+    q, _ = loss.value_loss(td)
+    optim["critic"].zero_grad(set_to_none=True)
+    q.backward()
+    optim["critic"].step()
+    out = {"train/q_loss": q.detach()}
+    if update_actor:
+        a, _ = loss.actor_loss(td)
+        optim["actor"].zero_grad(set_to_none=True)
+        a.backward()
+        optim["actor"].step()
+        target_updater.step()
+        out["train/actor_loss"] = a.detach()
+    return out
+
+
+def assert_states_close(a, b, atol):
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys()
+    for key in sa:
+        torch.testing.assert_close(sa[key], sb[key], atol=atol, rtol=0, msg=key)
+
+
+@pytest.mark.parametrize(
+    "obs, model, optim",
+    [
+        ("multimodal", {"heading_scale": 1.0}, {}),
+        ("multimodal", {"heading_scale": 2.0}, {"loss_function": "smooth_l1"}),
+        ("image", {"heading_scale": 2.0}, {"loss_function": "l1"}),
+    ],
+)
+def test_update_matches_torchrl_td3_loss(obs, model, optim):
+    """Same seed, same sample: the same losses, parameters and target parameters as TD3Loss."""
+    ref = setup(obs, model, optim)
+    ours = setup(obs, model, optim)
+    update = T.td3.TD3Update(ours[0], ours[1], ours[3], ours[5])
+    td = sample(ref[1])
+    for step in range(4):
+        update_actor = step % 2 == 1
+        torch.manual_seed(100 + step)  # the target smoothing noise
+        want = torchrl_update(ref[3], ref[4], ref[5], td, update_actor)
+        torch.manual_seed(100 + step)
+        got = update(td, update_actor)
+        assert want.keys() == got.keys()
+        for key in want:
+            torch.testing.assert_close(got[key], want[key], atol=1e-5, rtol=1e-5)
+    # the target copies moved (so the comparison below is not of untouched tensors) ...
+    key = "target_qvalue_network_params.module.head.0.bias"
+    assert not torch.equal(ours[3].state_dict()[key], setup(obs, model, optim)[3].state_dict()[key])
+    # ... and every parameter and target agrees with TD3Loss's to float rounding
+    assert_states_close(ref[3], ours[3], atol=1e-5)
+
+
+def test_fused_adam_matches_foreach_adam():
+    plain = setup("multimodal", optim={"fused": False})
+    fused = setup("multimodal", optim={"fused": True})
+    assert fused[5]["critic"].defaults["fused"] and not plain[5]["critic"].defaults["fused"]
+    td = sample(plain[1])
+    updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in (plain, fused)]
+    for step in range(4):
+        for update in updates:
+            torch.manual_seed(step)
+            update(td, step % 2 == 1)
+    assert_states_close(plain[3], fused[3], atol=1e-5)
+
+
+def test_compiled_update_matches_eager():
+    eager = setup("multimodal", optim={"compile": False})
+    compiled = setup("multimodal", optim={"compile": True})
+    td = sample(eager[1])
+    updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in (eager, compiled)]
+    assert updates[1]._critic_step is not updates[1].critic_step  # really wrapped
+    for step in range(3):
+        for update in updates:
+            torch.manual_seed(step)
+            update(td, step % 2 == 1)
+    assert_states_close(eager[3], compiled[3], atol=1e-5)
+
+
+@pytest.mark.parametrize("key", ["compile", "fused"])
+def test_optim_switches_are_validated(key):
+    cfg = OmegaConf.load(ROOT / "recipes" / "config_multimodal.yaml")
+    cfg.optim[key] = "yes"
+    with pytest.raises(T.ConfigError, match=f"optim.{key} must be true or false"):
+        T.validate_config(cfg, obs="multimodal", algorithm="td3")
+
+
+def test_atan2_heading_actor_covers_the_circle_without_a_seam():
+    spec = ModelSpec(obs="multimodal", num_targets=2, heading="atan2")
+    actor = make_actor(spec)
+    last = actor[0].module.head[-1]
+    headings = torch.linspace(-math.pi + 0.01, math.pi - 0.01, 9)
+    td = TensorDict({"observation": torch.zeros(1, spec.observation_size())}, batch_size=[1])
+    for h in headings:
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.copy_(torch.stack((torch.cos(h), torch.sin(h))) * 5)
+        torch.testing.assert_close(actor(td.clone())["action"][0, 0], h, atol=1e-5, rtol=0)
+    # the gradient of the heading w.r.t. the output layer is never zero (no saturation)
+    td2 = TensorDict({"observation": torch.rand(4, spec.observation_size())}, batch_size=[4])
+    actor(td2)["action"].sum().backward()
+    assert last.bias.grad.abs().sum() > 0
+
+
+def test_old_spec_without_heading_field_builds_the_tanh_actor():
+    old = ModelSpec(obs="multimodal", num_targets=2).to_dict()
+    del old["heading"]
+    spec = ModelSpec.from_dict(old)
+    assert spec.heading == "tanh"
+    assert make_actor(spec)[0].module.head[-1].out_features == 1
+    with pytest.raises(ValueError, match="model.heading must be one of"):
+        ModelSpec(obs="multimodal", heading="sin")
+    with pytest.raises(ValueError, match="model.heading must be 'tanh'"):
+        make_sac_actor(ModelSpec(obs="multimodal", heading="atan2"))
+
+
+def test_atan2_update_runs_and_learns_toward_the_critic():
+    cfg, spec, actor, loss, _, optim = setup("multimodal", model={"heading": "atan2"})
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    td = sample(spec)
+    before = {k: v.clone() for k, v in loss.actor_network_params.flatten_keys().items()}
+    for step in range(4):
+        out = update(td, step % 2 == 1)
+    assert torch.isfinite(out["train/actor_loss"])
+    after = loss.actor_network_params.flatten_keys()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+    assert (actor(td.select("observation"))["action"].abs() <= math.pi + 1e-6).all()
