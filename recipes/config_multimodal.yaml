@@ -61,6 +61,8 @@ optim:
   policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
   policy_noise: 0.4  # target policy smoothing noise std (radians)
   noise_clip: 1.0  # clip of that noise (radians)
+  fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)
+  compile: false  # true: torch.compile the critic and actor steps (see docs/learning.md)
 
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start

@@ -131,6 +131,8 @@ def test_fused_adam_matches_foreach_adam():
     assert_states_close(plain[3], fused[3], atol=1e-5)
 
 
+# Compiling (inductor's C++ build) takes minutes on a loaded 2-core machine: opt-in.
+@pytest.mark.integration
 def test_compiled_update_matches_eager():
     eager = setup("multimodal", optim={"compile": False})
     compiled = setup("multimodal", optim={"compile": True})

@@ -1,8 +1,9 @@
-"""TD3's parts: the loss with its target updater, the exploration noise, the optimizers, and
-the config fields TD3 reads.
+"""TD3's parts: the loss with its target updater, the exploration noise, the optimizers, the
+update step (:class:`TD3Update`) and the config fields TD3 reads.
 
-The update itself (one critic step, and every ``policy_update_delay`` steps an actor and target
-step) is written in the recipe, ``recipes/td3_image.py``, as TorchRL's sota-implementations do.
+The recipe, ``recipes/td3_image.py``, runs the loop and calls :class:`TD3Update` once per
+gradient step; ``TD3Loss`` stays the owner of every parameter (checkpoints store its
+``state_dict``) and the reference the update is tested against.
 """
 
 from __future__ import annotations
