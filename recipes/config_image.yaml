@@ -38,6 +38,8 @@ model:  # networks (activeloc.models.ModelSpec)
   hidden: [256, 256]  # actor and critic MLP heads
   heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
+  heading: tanh  # TD3 actor output: tanh (wrap(k pi tanh u), the paper's with k = 1) or atan2
+                 # (two outputs (x, y), heading atan2(y, x); see docs/learning.md)
 
 collector:
   total_frames: 24_000  # env steps over all envs (a frame = one env step)
