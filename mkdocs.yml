@@ -14,6 +14,7 @@ nav:
   - Using it from your code: integration.md
   - Reproducing the tables: reproduce.md
   - Results: results.md
+  - Learning: learning.md
   - API reference: api.md
 plugins:
   - search

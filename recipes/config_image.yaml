@@ -7,6 +7,7 @@
 # final error 1.09 mean / 0.58 median, against random 2.47 and greedy-local 0.14; lr 3e-4,
 # batch 128, 0.125 updates per frame gave 1.47 mean, and with heading_scale 1 the actor saturated
 # at a constant heading of -pi (3.0, worse than random).
+# Those figures are with heading: tanh; the default is now atan2 (docs/learning.md, TD3 section).
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
 #   python recipes/td3_image.py --config-name config_image_paper
 
@@ -36,10 +37,11 @@ model:  # networks (activeloc.models.ModelSpec)
   latent_dim: 128  # c, the paper's latent size
   encoder_hidden: [256, 256]  # hidden widths of the three FC layers from encoder to latent
   hidden: [256, 256]  # actor and critic MLP heads
-  heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
+  heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
-  heading: tanh  # TD3 actor output: tanh (wrap(k pi tanh u), the paper's with k = 1) or atan2
-                 # (two outputs (x, y), heading atan2(y, x); see docs/learning.md)
+  heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
+                  # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
+                  # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)
 
 collector:
   total_frames: 24_000  # env steps over all envs (a frame = one env step)

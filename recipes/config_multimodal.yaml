@@ -7,6 +7,7 @@
 # Measured here (2 shared cores, ~14 min with the final evaluation; 100 episodes, seed 0): final
 # error 0.88 mean / 0.38 median, against random 2.47 and greedy-local 0.14; the same budget with
 # lr 3e-4, batch 256, 0.25 updates per frame and heading_scale 1 gave 1.44 mean.
+# Those figures are with heading: tanh; the default is now atan2 (docs/learning.md, TD3 section).
 # The paper's setting (200 x 200 grid, long budget) is config_multimodal_paper.yaml:
 #   python recipes/td3_multimodal.py --config-name config_multimodal_paper
 
@@ -30,10 +31,11 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
 model:  # networks (activeloc.models.ModelSpec)
   obs: multimodal  # fixed by the recipe: the actor sees the observation vector
   hidden: [256, 256]  # actor and critic MLP heads
-  heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
+  heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
-  heading: tanh  # TD3 actor output: tanh (wrap(k pi tanh u), the paper's with k = 1) or atan2
-                 # (two outputs (x, y), heading atan2(y, x); see docs/learning.md)
+  heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
+                  # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
+                  # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)
   normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
 
