@@ -25,7 +25,8 @@ RAY = ["collector.kind=ray", "collector.num_workers=2"]
 def test_ray_workers_get_the_drivers_weights_frames_and_their_own_seeds():
     # TINY: 4 envs, batches of 40 frames = 2 actors x 4 envs x 5 steps, 160 frames in all; the
     # first 40 frames are uniformly random headings (20 per actor).
-    cfg = config("config_multimodal", RAY)
+    # The tanh heading: one bias gives one known heading, wrap(k pi tanh(bias)).
+    cfg = config("config_multimodal", [*RAY, "model.heading=tanh"])
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
     actor = make_actor(spec)
