@@ -21,7 +21,9 @@ an MLP (256, 256) head follows. The actor's head ends in a tanh (TorchRL's ``Tan
 where the tanh saturates, and an actor whose critic prefers "west" is pushed into saturation
 and stays there (a CPU run's image actor ended at a constant -pi). With ``k = 2`` every heading
 is reached with ``|tanh(u)| <= 1/2`` and the seam is crossed smoothly; the output is wrapped
-back to (-pi, pi].
+back to (-pi, pi]. ``heading="atan2"`` (the TD3 configs' default) removes the seam
+altogether: the actor emits two numbers (x, y) and the heading is atan2(y, x), so no heading
+sits in a saturated region (docs/learning.md measures the difference).
 
 Example::
 
