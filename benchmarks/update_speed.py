@@ -114,7 +114,10 @@ def plain_update(cfg):
     keys = spec.obs_keys
 
     def policy(net, obs):
-        a = k_pi * torch.tanh(net(*obs))
+        out = net(*obs)
+        if spec.heading == "atan2":
+            return torch.atan2(out[..., 1:], out[..., :1])
+        a = k_pi * torch.tanh(out)
         return wrap_angle(a) if spec.heading_scale > 1 else a
 
     def update(sample, update_actor):
