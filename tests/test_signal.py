@@ -311,11 +311,10 @@ def test_n_step_transitions_and_the_bootstrapped_discount(terminated):
     from activeloc.models import make_sac_actor
 
     td3_loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
+    sac_cfg = _cfg(["optim.gamma=0.5"], "config_sac_multimodal")
+    sac_spec = T.make_model_spec(sac_cfg)  # the TanhNormal actor keeps the tanh heading
     sac_loss, _ = T.sac.make_loss(
-        _cfg(["optim.gamma=0.5"], "config_sac_multimodal"),
-        spec,
-        make_sac_actor(spec),
-        make_critic(spec),
+        sac_cfg, sac_spec, make_sac_actor(sac_spec), make_critic(sac_spec)
     )
     for loss, key in ((td3_loss, "state_action_value"), (sac_loss, "state_value")):
         sample = d.clone().set(("next", key), q_next)

@@ -133,7 +133,12 @@ def test_fused_adam_matches_foreach_adam():
 
 # Compiling (inductor's C++ build) takes minutes on a loaded 2-core machine: opt-in.
 @pytest.mark.integration
-def test_compiled_update_matches_eager():
+def test_compiled_update_matches_eager(monkeypatch):
+    # Inductor draws its own random numbers unless told to use eager's generator; the target
+    # smoothing noise must be the same draw for the two updates to agree.
+    import torch._inductor.config as inductor_config
+
+    monkeypatch.setattr(inductor_config, "fallback_random", True)
     eager = setup("multimodal", optim={"compile": False})
     compiled = setup("multimodal", optim={"compile": True})
     td = sample(eager[1])
