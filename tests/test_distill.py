@@ -210,9 +210,15 @@ def test_resume_keeps_the_dataset_optimizer_and_schedule(tmp_path):
 def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
     out = recipe("distill").train(config([f"run_dir={tmp_path}", "eval.final_episodes=0"]))
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
+        # The distill default keeps the tanh heading; the TD3 configs default to atan2.
+        overrides = ["env.grid_size=16", "env.max_steps=10"]
         td3_cfg = compose(
-            config_name="config_multimodal", overrides=["env.grid_size=16", "env.max_steps=10"]
+            config_name="config_multimodal", overrides=[*overrides, "model.heading=tanh"]
         )
+        atan2_cfg = compose(config_name="config_multimodal", overrides=overrides)
+    atan2 = T.make_model_spec(atan2_cfg)
+    with pytest.raises(CheckpointError, match=r"heading: checkpoint 'tanh', this run 'atan2'"):
+        D.init_actor_from(make_actor(atan2), atan2, out["checkpoint"])
     spec = T.make_model_spec(td3_cfg)  # the TD3 recipe's networks
     fresh = make_actor(spec)
     info = D.init_actor_from(fresh, spec, out["checkpoint"])

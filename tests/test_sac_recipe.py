@@ -93,7 +93,12 @@ def test_td3_multimodal_with_two_collector_processes(tmp_path):
 def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
     cfg = config(
         "config_multimodal",
-        ["collector.kind=multi_sync", "collector.num_workers=2", "collector.init_random_frames=0"],
+        [
+            "collector.kind=multi_sync",
+            "collector.num_workers=2",
+            "collector.init_random_frames=0",
+            "model.heading=tanh",  # the expected headings below are the tanh formula's
+        ],
     )
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")

@@ -265,7 +265,8 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     """Load the actor of checkpoint ``path`` (any recipe's, e.g. a distilled one) into ``actor``.
 
     ``actor`` is a fresh :func:`~activeloc.models.make_actor` network for ``spec``. The saved
-    model must agree with ``spec`` on the observation, ``hidden``, ``heading_scale``,
+    model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
+    ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
     latent, sensor; multimodal: sensor, ``num_targets``, normalization, bearing encoding); an
     image actor may change ``num_targets``, as its input has the same size for any number.
@@ -280,7 +281,7 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
         saved = ModelSpec.from_dict(dict(state["model"]))
     except (TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has an invalid model spec: {err}") from err
-    names = ("obs", "hidden", "heading_scale", "area_size")
+    names = ("obs", "hidden", "heading", "heading_scale", "area_size", "time_feature")
     if saved.obs == spec.obs:
         names += _ACTOR_FIELDS[spec.obs]
     differ = [
