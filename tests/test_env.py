@@ -242,6 +242,7 @@ def test_robot_clamped_at_the_corner_and_free_without_clamp():
     assert (td["next", "robot_position"][:, -1] > L).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("noise_std", [0.01, 100.0])
 @pytest.mark.parametrize("sensor", ["bearing", "range"])
 def test_beliefs_stay_finite_over_1000_steps(sensor, noise_std):

@@ -269,6 +269,7 @@ def test_cpu_kernel_image_mean_skips_only_cells_below_the_float_range():
         _assert_kernel_matches(got, want, True)
 
 
+@pytest.mark.slow
 def test_cpu_kernel_serves_only_the_fields_and_residuals_it_implements():
     from activeloc import belief as B
     from activeloc.sensors import RangeSensor

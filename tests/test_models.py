@@ -108,6 +108,7 @@ def test_image_critic_depends_on_the_image_and_the_position():
     assert not torch.allclose(q, critic(other)["state_action_value"])
 
 
+@pytest.mark.slow
 def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
     # The twin critics are evaluated with vmap over stacked parameters, which batch norm's
     # in-place running statistics would break: the trunk uses group norm.

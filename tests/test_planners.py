@@ -247,6 +247,7 @@ def test_planners_run_on_cuda(name):
 
 
 # ------------------------------------------------------------------------ a quick benchmark
+@pytest.mark.slow
 def test_informed_planners_beat_random_on_a_small_grid():
     env = ActiveLocalizationEnv(2, "bearing", batch_size=(24,), grid_size=64, seed=0)
     final = {}

@@ -94,6 +94,7 @@ def test_serial_env_of_unbatched_envs():
     env.close()
 
 
+@pytest.mark.slow
 def test_parallel_env_of_unbatched_envs():
     # functools.partial of a module-level function pickles for the spawn start method.
     env = ParallelEnv(2, partial(make_env, "multimodal", pixels=True, pixels_size=32, **TINY))
