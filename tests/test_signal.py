@@ -371,6 +371,7 @@ def test_prioritized_replay_weights_samples_and_follows_updated_priorities():
         ("replay_buffer.n_steps=0", "replay_buffer.n_steps must be an integer >= 1"),
         ("replay_buffer.prioritized=yes", "replay_buffer.prioritized must be true or false"),
         ("replay_buffer.prioritized=true replay_buffer.beta=2", "replay_buffer.beta must be"),
+        ("replay_buffer.prioritized=true", "not supported by the recipes yet"),
         ("model.belief_stats=1", "model.belief_stats must be true or false"),
     ],
 )
