@@ -14,6 +14,7 @@
 seed: 0  # seeds torch and the training env (the evaluation episodes have their own seed)
 device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:1, ...
 resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
+init_from: null  # path to a checkpoint whose actor (same model fields; e.g. recipes/distill.py's) this run starts from
 run_dir: null  # output folder; null: runs/td3_multimodal-<date>-<time>
 num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine; null: torch's default
 
@@ -71,6 +72,7 @@ optim:
   loss_function: l2  # critic loss: l2, l1 or smooth_l1
   target_update_polyak: 0.995  # SoftUpdate: target <- 0.995 target + 0.005 online
   policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
+  actor_frozen_frames: 0  # the actor keeps its weights (critic and targets train) until this many frames: a warm-up for init_from
   policy_noise: 0.4  # target policy smoothing noise std (radians)
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)

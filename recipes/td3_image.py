@@ -4,6 +4,8 @@
     python recipes/td3_image.py env.num_targets=4 env.sensor=range collector.total_frames=50000
     python recipes/td3_image.py --config-name config_image_paper  # ResNet-34, 200 x 200 (GPU)
     python recipes/td3_image.py resume=runs/td3_image-.../checkpoints/last.pt
+    python recipes/td3_image.py init_from=runs/distill_image-.../checkpoints/last.pt \\
+        optim.actor_frozen_frames=4000 collector.init_random_frames=0  # fine-tune a distilled actor
     python -m activeloc.evaluate --policy checkpoint \\
         --checkpoint runs/td3_image-.../checkpoints/last.pt
 
@@ -34,6 +36,11 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
     actor = make_actor(spec, device)
+    # init_from=<checkpoint>: start from another run's actor (e.g. a distilled one), fine-tune it
+    source = T.td3.warm_start(cfg, spec, actor) if resumed is None else None
+    if source is not None:
+        frames = source["progress"].get("frames", 0)
+        print(f"init_from: the actor of {cfg.init_from} ({source['algorithm']}, {frames} frames)")
     critic = make_critic(spec, device)
     loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
@@ -83,7 +90,8 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
             for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
                 progress["updates"] += 1
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
-                losses.append(update(buffer.sample(), update_actor))
+                train_actor = not T.td3.actor_frozen(cfg, progress["frames"])  # critic warm-up
+                losses.append(update(buffer.sample(), update_actor, train_actor))
             for key in ("train/q_loss", "train/actor_loss"):
                 vals = [d[key] for d in losses if key in d]
                 if vals:

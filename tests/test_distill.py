@@ -11,6 +11,7 @@ import torch
 from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from test_recipes import RECIPES, ROOT, recipe, run
+from test_recipes import TINY as TD3_TINY
 
 from activeloc import training as T
 from activeloc.checkpoint import CheckpointError, load_actor, load_checkpoint
@@ -231,6 +232,77 @@ def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
     other = T.make_model_spec(config(["model.hidden=[64,64]"]))
     with pytest.raises(CheckpointError, match=r"hidden: checkpoint \(256, 256\), this run"):
         D.init_actor_from(make_actor(other), other, out["checkpoint"])
+
+
+def _td3_config(overrides):
+    from test_recipes import config as recipe_config
+
+    return recipe_config("config_multimodal", overrides)
+
+
+@pytest.mark.slow
+def test_init_from_fine_tunes_a_distilled_actor_after_a_critic_warm_up(tmp_path):
+    heading = ["model.heading=atan2"]  # the TD3 configs' heading, chosen for the distilled run
+    distilled = recipe("distill").train(
+        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0", *heading])
+    )
+    source = load_checkpoint(distilled["checkpoint"])["actor"]
+    td3 = recipe("td3_multimodal")
+    init = [f"init_from={distilled['checkpoint']}", "collector.init_random_frames=0"]
+    init += ["eval.final_episodes=0"]
+
+    # Frozen for the whole run: the critics and targets learn, the actor is the distilled one.
+    frozen = td3.train(
+        _td3_config([*init, f"run_dir={tmp_path / 'frozen'}", "optim.actor_frozen_frames=1000"])
+    )
+    state = load_checkpoint(frozen["checkpoint"])
+    assert state["progress"]["updates"] > 0
+    for name, value in source.items():
+        torch.testing.assert_close(state["actor"][name], value, rtol=0, atol=0)
+    assert state["optim"]["actor"]["state"] == {}  # Adam never stepped the actor
+    assert state["optim"]["critic"]["state"]  # ... but did step the critics
+    assert "train/actor_loss" not in state["history"]
+
+    # Frozen for the first 80 of 160 frames: the actor moves afterwards, from the distilled one.
+    tuned = td3.train(
+        _td3_config([*init, f"run_dir={tmp_path / 'tuned'}", "optim.actor_frozen_frames=80"])
+    )
+    state = load_checkpoint(tuned["checkpoint"])
+    steps = [step for step, _ in state["history"]["train/actor_loss"]]
+    assert steps[0] == 80  # the batch ending at 40 frames left the actor alone
+    moved = [n for n, v in source.items() if not torch.equal(state["actor"][n], v)]
+    assert moved
+
+
+@pytest.mark.parametrize(
+    "overrides, error, message",
+    [
+        (["init_from=/no/such/file.pt"], T.ConfigError, "init_from: checkpoint '/no/such/file.pt'"),
+        (["optim.actor_frozen_frames=-1"], T.ConfigError, "optim.actor_frozen_frames must be"),
+    ],
+)
+def test_td3_config_rejects_a_bad_init_from(overrides, error, message):
+    with pytest.raises(error, match=message):
+        T.validate_config(_td3_config(overrides), obs="multimodal")
+
+
+@pytest.mark.slow
+def test_init_from_an_actor_for_other_networks_exits_with_the_fields(tmp_path):
+    distilled = recipe("distill").train(
+        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0"])  # tanh heading
+    )
+    out = run(
+        [
+            str(RECIPES / "td3_multimodal.py"),
+            *TD3_TINY,
+            f"init_from={distilled['checkpoint']}",
+            f"run_dir={tmp_path / 'td3'}",
+        ],
+        tmp_path,
+        HERE,
+    )
+    assert out.returncode == 2
+    assert "heading: checkpoint 'tanh', this run 'atan2'" in out.stderr
 
 
 @pytest.mark.parametrize(

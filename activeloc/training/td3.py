@@ -8,6 +8,8 @@ gradient step; ``TD3Loss`` stays the owner of every parameter (checkpoints store
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 import torch.nn.functional as F
 from omegaconf import DictConfig, OmegaConf
@@ -19,7 +21,15 @@ from activeloc.models import ModelSpec, WrapHeading, tanh_spec, wraps_heading
 from activeloc.sensors import wrap_angle
 from activeloc.training.config import ConfigError, check, validate_off_policy
 
-__all__ = ["validate", "make_loss", "make_exploration", "make_optimizers", "TD3Update"]
+__all__ = [
+    "validate",
+    "warm_start",
+    "actor_frozen",
+    "make_loss",
+    "make_exploration",
+    "make_optimizers",
+    "TD3Update",
+]
 
 
 def validate(cfg: DictConfig) -> None:
@@ -35,6 +45,42 @@ def validate(cfg: DictConfig) -> None:
         value = OmegaConf.select(cfg, key, default=False)
         if not isinstance(value, bool):
             raise ConfigError(f"{key} must be true or false, got {value!r}")
+    check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
+    init_from = OmegaConf.select(cfg, "init_from", default=None)
+    if init_from is not None:
+        if not isinstance(init_from, str) or not init_from:
+            raise ConfigError(f"init_from must be null or a checkpoint path, got {init_from!r}")
+        # A resumed run already holds its actor; only a fresh run reads the file.
+        if not cfg.resume and not Path(init_from).is_file():
+            raise ConfigError(
+                f"init_from: checkpoint {init_from!r} does not exist (or is not a file)"
+            )
+
+
+def warm_start(cfg: DictConfig, spec: ModelSpec, actor) -> dict | None:
+    """``init_from=<checkpoint>``: load that run's actor (e.g. a distilled one) into ``actor``.
+
+    Call it on a fresh run before :func:`make_loss`, so the target actor starts as the loaded
+    one too. Returns :func:`~activeloc.training.distill.init_actor_from`'s ``{"algorithm",
+    "progress"}`` of the source, or None without ``init_from``; a checkpoint for other networks
+    raises :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
+    """
+    path = OmegaConf.select(cfg, "init_from", default=None)
+    if path is None:
+        return None
+    from activeloc.training.distill import init_actor_from
+
+    return init_actor_from(actor, spec, path)
+
+
+def actor_frozen(cfg: DictConfig, frames: int) -> bool:
+    """Whether the actor still waits for the critic at ``frames`` collected frames.
+
+    ``optim.actor_frozen_frames`` (default 0) warms the critic up on a warm-started actor: until
+    then (frames collected so far < that number) the updates train the critics and move the
+    targets, and the actor keeps its weights.
+    """
+    return frames < OmegaConf.select(cfg, "optim.actor_frozen_frames", default=0)
 
 
 def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss, SoftUpdate]:
@@ -111,9 +157,10 @@ def _net_params(params, prefix: tuple) -> dict[str, torch.Tensor]:
 class TD3Update:
     """One TD3 update on :class:`~torchrl.objectives.TD3Loss`'s own parameters, in plain torch.
 
-    ``update(sample, update_actor)`` does a twin-critic step and, when ``update_actor``, an actor
-    step and a soft target update: the same losses as ``TD3Loss.value_loss`` /
-    ``actor_loss`` and ``SoftUpdate.step`` (same noise draw, same reductions), but the networks
+    ``update(sample, update_actor, train_actor=True)`` does a twin-critic step and, when
+    ``update_actor``, an actor step (skipped when not ``train_actor``) and a soft target update:
+    the same losses as ``TD3Loss.value_loss`` / ``actor_loss`` and ``SoftUpdate.step`` (same
+    noise draw, same reductions), but the networks
     are called on tensors with ``torch.func.functional_call`` instead of through tensordict
     modules, each critic on its slice of the stacked twin parameters. The
     TorchRL path spends most of its time moving tensordicts around (profiled in
@@ -218,7 +265,12 @@ class TD3Update:
             torch._foreach_lerp_(self._targets, self._sources, self.tau)
         return a_loss.detach()
 
-    def __call__(self, sample, update_actor: bool) -> dict:
+    def target_step(self) -> None:
+        """The soft target update alone (an actor step's end, while the actor is frozen)."""
+        with torch.no_grad():
+            torch._foreach_lerp_(self._targets, self._sources, self.tau)
+
+    def __call__(self, sample, update_actor: bool, train_actor: bool = True) -> dict:
         obs = tuple(sample[k] for k in self.obs_keys)
         next_obs = tuple(sample["next", k] for k in self.obs_keys)
         out = {
@@ -230,6 +282,8 @@ class TD3Update:
                 next_obs,
             )
         }
-        if update_actor:
+        if update_actor and train_actor:
             out["train/actor_loss"] = self._actor_step(obs)
+        elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not
+            self.target_step()
         return out
