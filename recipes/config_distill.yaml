@@ -27,11 +27,13 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
 model:  # networks (activeloc.models.ModelSpec): the same fields, and so weights, as the TD3 recipes'
   obs: multimodal  # multimodal (observation vector) or image (belief_image + robot_position)
   hidden: [256, 256]  # actor MLP head
-  heading: tanh  # actor output: tanh (wrap(k pi tanh u)) or atan2 (two outputs (x, y)); a TD3 run
-                 # fine-tuning this actor (init_from) needs the same (the TD3 configs: atan2)
+  heading: atan2  # actor output: atan2 (two outputs (x, y), as the TD3 configs, so init_from can
+                  # fine-tune it) or tanh (wrap(k pi tanh u))
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)) (k = 2 has no seam at +-pi)
-  belief_stats: false  # multimodal: + per target the belief's mean, std (x, y), correlation, entropy
-  time_feature: false  # + the remaining episode time (max_steps - step) / max_steps
+  belief_stats: true  # multimodal: + per target the belief's mean, std (x, y), correlation and
+                      # entropy: the uncertainty the expert plans on (16k frames, bearing m = 2:
+                      # 0.165 mean with these three defaults, 0.355 with the paper's vector + tanh)
+  time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
   normalize: true  # multimodal: positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # multimodal: each bearing as (cos z, sin z); angle: raw radians
   encoder: small_cnn  # image: small_cnn (three stride-2 convs, CPU) or resnet34 (paper, GPU)

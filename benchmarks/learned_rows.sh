@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# One learned row of the results tables: train a recipe with an experiment config, then score its
+# checkpoint with the evaluation CLI on the tables' 100 episodes (seed 0), next to the planners.
+#
+#   bash benchmarks/learned_rows.sh RECIPE EXPERIMENT SEED [COMPARE] [-- extra recipe overrides]
+#   bash benchmarks/learned_rows.sh distill distill_bearing_m4 0 checkpoint,random,greedy-local
+#   bash benchmarks/learned_rows.sh distill distill_bearing_m4 1          # the actor alone
+#
+# The run goes to runs/learned/EXPERIMENT_sSEED; the evaluation JSON (every row) and its log to
+# docs/data/learned/EXPERIMENT_sSEED.{json,log}. The recipe's own final evaluation is skipped
+# (eval.final_episodes=0): the CLI's is the same harness, and the planners run once per cell.
+# The experiment's env fields (sensor, m, grid, motion) are read back from the checkpoint.
+set -euo pipefail
+recipe=$1 exp=$2 seed=$3 compare=${4:-checkpoint}
+shift $(( $# < 4 ? $# : 4 ))
+[[ ${1:-} == -- ]] && shift
+run=runs/learned/${exp}_s${seed}
+out=docs/data/learned
+mkdir -p "$out"
+if [[ -z ${SKIP_TRAIN:-} ]]; then  # SKIP_TRAIN=1: only evaluate an existing run
+    python "recipes/$recipe.py" "+experiment=$exp" "seed=$seed" "run_dir=$run" \
+        eval.final_episodes=0 logger.progress_bar=false "$@"
+fi
+ckpt=$run/checkpoints/last.pt
+read -r sensor m grid steps motion extra < <(python - "$ckpt" <<'PY'
+import json, sys
+from activeloc.checkpoint import load_checkpoint
+env = load_checkpoint(sys.argv[1])["config"]["env"]
+extra = " ".join(f"--env {k}={v}" for k, v in (env.get("extra") or {}).items())
+print(env["sensor"], env["num_targets"], env["grid_size"], env["max_steps"], env["target_motion"], extra)
+PY
+)
+python -m activeloc.evaluate --compare "$compare" --checkpoint "$ckpt" --sensor "$sensor" \
+    --num-targets "$m" --grid-size "$grid" --max-steps "$steps" --target-motion "$motion" $extra \
+    --episodes 100 --seed 0 --threads 1 --json >"$out/${exp}_s${seed}.json" 2>"$out/${exp}_s${seed}.log"
+cat "$out/${exp}_s${seed}.log"
