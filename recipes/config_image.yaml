@@ -59,8 +59,8 @@ collector:
 replay_buffer:
   size: 200_000  # transitions (2 KiB each with 32 px uint8 images: 0.4 GiB)
   n_steps: 1  # n-step returns (TorchRL MultiStepTransform); 1: one-step TD (the paper)
-  prioritized: false  # true is refused for now: the recipes' updates do not write TD errors
-                     # back as priorities yet (make_replay_buffer supports it for own loops)
+  prioritized: false  # true: TorchRL's prioritized replay (proportional): the critic loss is
+                      # weighted by priority_weight and |Q - target| is written back as priority
   alpha: 0.6  # prioritized: priority exponent (0: uniform)
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
 

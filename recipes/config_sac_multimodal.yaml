@@ -47,8 +47,8 @@ collector:
 replay_buffer:
   size: 1_000_000  # transitions (~100 bytes each: 0.1 GiB)
   n_steps: 1  # n-step returns (TorchRL MultiStepTransform); 1: one-step TD (the paper)
-  prioritized: false  # true is refused for now: the recipes' updates do not write TD errors
-                     # back as priorities yet (make_replay_buffer supports it for own loops)
+  prioritized: false  # true: TorchRL's prioritized replay (proportional): the critic loss is
+                      # weighted by priority_weight and |Q - target| is written back as priority
   alpha: 0.6  # prioritized: priority exponent (0: uniform)
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
 

@@ -95,7 +95,10 @@ def train(cfg) -> dict:
             losses = []
             for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
                 progress["updates"] += 1
-                losses.append(update(buffer.sample()))
+                sample = buffer.sample()
+                losses.append(update(sample))
+                # SACLoss weighted its critic loss by priority_weight and wrote |Q - target|
+                T.update_priorities(buffer, sample, sample.get("td_error", None))
             for key in losses[0]:
                 metrics[key] = torch.stack([d[key] for d in losses]).mean().item()
         book.finish(batch, metrics)

@@ -91,7 +91,10 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
                 progress["updates"] += 1
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
                 train_actor = not T.td3.actor_frozen(cfg, progress["frames"])  # critic warm-up
-                losses.append(update(buffer.sample(), update_actor, train_actor))
+                sample = buffer.sample()
+                out = update(sample, update_actor, train_actor)
+                T.update_priorities(buffer, sample, out.pop("td_error"))  # prioritized replay only
+                losses.append(out)
             for key in ("train/q_loss", "train/actor_loss"):
                 vals = [d[key] for d in losses if key in d]
                 if vals:

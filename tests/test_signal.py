@@ -371,10 +371,38 @@ def test_prioritized_replay_weights_samples_and_follows_updated_priorities():
         ("replay_buffer.n_steps=0", "replay_buffer.n_steps must be an integer >= 1"),
         ("replay_buffer.prioritized=yes", "replay_buffer.prioritized must be true or false"),
         ("replay_buffer.prioritized=true replay_buffer.beta=2", "replay_buffer.beta must be"),
-        ("replay_buffer.prioritized=true", "not supported by the recipes yet"),
         ("model.belief_stats=1", "model.belief_stats must be true or false"),
     ],
 )
 def test_config_rejects_bad_signal_fields(override, message):
     with pytest.raises(T.ConfigError, match=message):
         T.validate_config(_cfg(override.split()), obs="multimodal")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name, cfg_name",
+    [("td3_multimodal", "config_multimodal"), ("sac_multimodal", "config_sac_multimodal")],
+)
+def test_the_recipes_train_on_prioritized_replay_and_write_the_td_errors_back(
+    name, cfg_name, tmp_path, monkeypatch
+):
+    from test_recipes import config, recipe
+    from torchrl.data import TensorDictPrioritizedReplayBuffer
+
+    calls = []
+    original = T.update_priorities
+
+    def spy(buffer, sample, err):
+        calls.append((type(buffer), sample.get("priority_weight"), err))
+        original(buffer, sample, err)
+
+    monkeypatch.setattr(T, "update_priorities", spy)
+    cfg = config(cfg_name, [f"run_dir={tmp_path}", "replay_buffer.prioritized=true"])
+    out = recipe(name).train(cfg)
+    assert out["progress"]["updates"] == len(calls) > 0
+    for kind, weight, err in calls:
+        assert kind is TensorDictPrioritizedReplayBuffer
+        assert weight is not None and err.shape == weight.shape == (cfg.optim.batch_size,)
+        assert torch.isfinite(err).all() and (err >= 0).all()
+    assert len({round(float(e.sum()), 6) for _, _, e in calls}) > 1  # errors of real updates

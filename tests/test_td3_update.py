@@ -108,6 +108,7 @@ def test_update_matches_torchrl_td3_loss(obs, model, optim):
         want = torchrl_update(ref[3], ref[4], ref[5], td, update_actor)
         torch.manual_seed(100 + step)
         got = update(td, update_actor)
+        got.pop("td_error")
         assert want.keys() == got.keys()
         for key in want:
             torch.testing.assert_close(got[key], want[key], atol=1e-5, rtol=1e-5)
@@ -199,3 +200,44 @@ def test_atan2_update_runs_and_learns_toward_the_critic():
     after = loss.actor_network_params.flatten_keys()
     assert any(not torch.equal(before[k], after[k]) for k in before)
     assert (actor(td.select("observation"))["action"].abs() <= math.pi + 1e-6).all()
+
+
+def test_priority_weights_and_td_errors_match_torchrl():
+    """With prioritized replay's ``priority_weight`` in the sample, the critic loss is TD3Loss's
+    weighted mean, and ``td_error`` is the square root of its per-critic squared error (max)."""
+    ref = setup("multimodal")
+    ours = setup("multimodal")
+    update = T.td3.TD3Update(ours[0], ours[1], ours[3], ours[5])
+    td = sample(ref[1])
+    td["priority_weight"] = torch.linspace(0.1, 2.0, td.shape[0])
+    torch.manual_seed(7)
+    want, meta = ref[3].value_loss(td.clone())
+    torch.manual_seed(7)
+    got = update(td.clone(), update_actor=False)
+    torch.testing.assert_close(got["train/q_loss"], want.detach(), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(got["td_error"], meta["td_error"].sqrt().amax(0), atol=1e-5, rtol=0)
+    # the weights matter: without them the same sample gives the plain mean, another number
+    plain = setup("multimodal")
+    torch.manual_seed(7)
+    unweighted = T.td3.TD3Update(plain[0], plain[1], plain[3], plain[5])(
+        td.exclude("priority_weight"), update_actor=False
+    )
+    assert not torch.allclose(unweighted["train/q_loss"], got["train/q_loss"])
+    torch.testing.assert_close(unweighted["td_error"], got["td_error"])
+
+
+def test_frozen_actor_moves_the_targets_but_not_the_actor():
+    cfg, spec, actor, loss, _, optim = setup("multimodal")
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    before = {k: v.clone() for k, v in loss.state_dict().items()}
+    out = update(sample(spec), update_actor=True, train_actor=False)
+    assert "train/actor_loss" not in out
+    after = loss.state_dict()
+    for key, value in before.items():
+        changed = not torch.equal(after[key], value)
+        if key.startswith("actor_network_params"):
+            assert not changed, key  # the actor keeps its weights
+        elif key.startswith("qvalue_network_params") and key.endswith("weight"):
+            assert changed, key  # the critics learned
+    target = "target_qvalue_network_params.module.head.0.bias"
+    assert not torch.equal(after[target], before[target])  # ... and the targets followed

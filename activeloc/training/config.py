@@ -192,13 +192,6 @@ def validate_off_policy(cfg) -> None:
     if prioritized:
         check(cfg, "replay_buffer.alpha", float, 0, default=REPLAY_DEFAULTS["alpha"])
         check(cfg, "replay_buffer.beta", float, 0, 1, default=REPLAY_DEFAULTS["beta"])
-        # The buffer exists (make_replay_buffer, update_priorities), but the recipes' updates
-        # neither weight their losses by priority_weight nor write TD errors back yet.
-        raise ConfigError(
-            "replay_buffer.prioritized=true is not supported by the recipes yet (their updates do "
-            "not write TD errors back as priorities); set it to false, or build the buffer with "
-            "activeloc.training.make_replay_buffer in a loop of your own"
-        )
     for key in ("optim.lr_actor", "optim.lr_critic", "optim.utd_ratio"):
         check(cfg, key, float, 0, low_open=True)
     check(cfg, "optim.gamma", float, 0, 1, low_open=True)

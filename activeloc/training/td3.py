@@ -169,7 +169,9 @@ class TD3Update:
     The loss object still owns every parameter, so checkpoints (``loss.state_dict()``), the
     optimizers and the exploration actor see the same tensors. ``compile=True`` wraps the critic
     and actor steps in ``torch.compile`` (forward, backward, optimizer step and target update).
-    Returns detached losses; nothing here synchronizes with the device.
+    Returns detached losses and ``td_error`` (per sample ``|Q - target|``, for
+    :func:`~activeloc.training.update_priorities`; a sample with ``priority_weight`` weights
+    the critic loss by it); nothing here synchronizes with the device.
     """
 
     def __init__(self, cfg: DictConfig, spec: ModelSpec, loss: TD3Loss, optimizers: dict):
@@ -235,7 +237,10 @@ class TD3Update:
         return fn(pred, target, reduction="none")
 
     # -- the two steps (compiled as a whole when optim.compile is set)
-    def critic_step(self, obs, action, reward, terminated, next_obs) -> torch.Tensor:
+    def critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
+        """The twin-critic step; returns the loss and each sample's ``|Q - target|`` (the larger
+        critic's), the priorities of prioritized replay. ``weight`` (the sample's
+        ``priority_weight``) makes the loss TorchRL's weighted mean ``sum(w l) / sum(w)``."""
         noise = (torch.randn_like(action) * self.policy_noise).clamp(
             -self.noise_clip, self.noise_clip
         )
@@ -246,12 +251,17 @@ class TD3Update:
             next_q = self._twin_q(self.target_critic_params, next_obs, next_action).min(0)[0]
             target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
         q = self._twin_q(self.critic_params, obs, action)
-        q_loss = self._distance(q, target.expand_as(q)).sum(0).mean()
+        per_sample = self._distance(q, target.expand_as(q)).sum(0)
+        if weight is None:
+            q_loss = per_sample.mean()
+        else:
+            weight = weight.reshape(per_sample.shape)
+            q_loss = (per_sample * weight).sum() / weight.sum()
         opt = self.optim["critic"]
         opt.zero_grad(set_to_none=True)
         q_loss.backward()
         opt.step()
-        return q_loss.detach()
+        return q_loss.detach(), (q.detach() - target).abs().amax(0)
 
     def actor_step(self, obs) -> torch.Tensor:
         critic = {k: v.detach() for k, v in self.critic_params.items()}
@@ -273,15 +283,15 @@ class TD3Update:
     def __call__(self, sample, update_actor: bool, train_actor: bool = True) -> dict:
         obs = tuple(sample[k] for k in self.obs_keys)
         next_obs = tuple(sample["next", k] for k in self.obs_keys)
-        out = {
-            "train/q_loss": self._critic_step(
-                obs,
-                sample["action"],
-                sample["next", "reward"],
-                sample["next", "terminated"],
-                next_obs,
-            )
-        }
+        q_loss, td_error = self._critic_step(
+            obs,
+            sample["action"],
+            sample["next", "reward"],
+            sample["next", "terminated"],
+            next_obs,
+            sample.get("priority_weight", None),  # prioritized replay's importance weights
+        )
+        out = {"train/q_loss": q_loss, "td_error": td_error}
         if update_actor and train_actor:
             out["train/actor_loss"] = self._actor_step(obs)
         elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not
