@@ -9,7 +9,8 @@
 # The run goes to runs/learned/EXPERIMENT_sSEED; the evaluation JSON (every row) and its log to
 # docs/data/learned/EXPERIMENT_sSEED.{json,log}. The recipe's own final evaluation is skipped
 # (eval.final_episodes=0): the CLI's is the same harness, and the planners run once per cell.
-# The experiment's env fields (sensor, m, grid, motion) are read back from the checkpoint.
+# The experiment's env fields (sensor, m, grid, motion) are read back from the checkpoint;
+# NUM_TARGETS=2,6,12 evaluates an image actor at other numbers of targets (Table III).
 set -euo pipefail
 recipe=$1 exp=$2 seed=$3 compare=${4:-checkpoint}
 shift $(( $# < 4 ? $# : 4 ))
@@ -31,6 +32,6 @@ print(env["sensor"], env["num_targets"], env["grid_size"], env["max_steps"], env
 PY
 )
 python -m activeloc.evaluate --compare "$compare" --checkpoint "$ckpt" --sensor "$sensor" \
-    --num-targets "$m" --grid-size "$grid" --max-steps "$steps" --target-motion "$motion" $extra \
+    --num-targets "${NUM_TARGETS:-$m}" --grid-size "$grid" --max-steps "$steps" --target-motion "$motion" $extra \
     --episodes 100 --seed 0 --threads 1 --json >"$out/${exp}_s${seed}.json" 2>"$out/${exp}_s${seed}.log"
 cat "$out/${exp}_s${seed}.log"

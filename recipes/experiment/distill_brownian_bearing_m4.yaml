@@ -1,0 +1,15 @@
+# @package _global_
+# Learned row of Table II (Brownian targets, per-step variance 0.1), bearing m = 4: DAgger on
+# Lookahead, the best bearing planner on moving targets; multimodal actor with the belief statistics and the time feature, 64 x 64, 16k frames.
+#   python recipes/distill.py +experiment=distill_brownian_bearing_m4 seed=0
+#   python -m activeloc.evaluate --compare checkpoint,random,greedy-local,lookahead \
+#       --checkpoint <run>/checkpoints/last.pt --sensor bearing --num-targets 4 --grid-size 64 \
+#       --target-motion brownian --episodes 100 --seed 0 --threads 1
+# (benchmarks/learned_rows.sh runs both and writes docs/data/learned/.)
+env:
+  sensor: bearing
+  num_targets: 4
+  grid_size: 64
+  target_motion: brownian
+dagger:
+  expert: lookahead
