@@ -1,0 +1,72 @@
+"""benchmarks/learned_table.py: the learned rows from evaluation JSONs (synthetic files here)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+
+import pytest
+from test_recipes import ROOT
+
+
+def _module():
+    path = ROOT / "benchmarks" / "learned_table.py"
+    spec = importlib.util.spec_from_file_location("learned_table", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _result(policy, mean, ms, m=2, motion="static", sensor="bearing"):
+    config = {"policy": policy, "num_targets": m, "target_motion": motion, "sensor": sensor}
+    return {
+        "config": config,
+        "final_error_mean": mean,
+        "final_error_median": mean / 2,
+        "final_error_p95": mean * 3,
+        "decision_ms_per_step": ms,
+    }
+
+
+def test_rows_average_the_seeds_and_compare_with_the_cell_reference(tmp_path):
+    lt = _module()
+    seed0 = [_result("checkpoint", 0.2, 10.0), _result("greedy-local", 0.1, 1000.0)]
+    seed0.append(_result("random", 2.5, 0.1))
+    (tmp_path / "distill_bearing_m2_s0.json").write_text(json.dumps(seed0))
+    (tmp_path / "distill_bearing_m2_s1.json").write_text(
+        json.dumps([_result("checkpoint", 0.4, 30)])
+    )
+    moving = [
+        _result("checkpoint", 0.9, 5.0, motion="brownian"),
+        _result("greedy-local", 1.2, 400.0, motion="brownian"),
+        _result("lookahead", 1.0, 500.0, motion="brownian"),
+    ]
+    (tmp_path / "distill_brownian_bearing_m2_s0.json").write_text(json.dumps(moving))
+    (tmp_path / "notes.json").write_text("[]")  # not EXPERIMENT_sSEED: ignored
+    text = lt.table(lt.load(tmp_path))
+    rows = {line.split(" | ")[0][2:]: line for line in text.splitlines()[2:]}
+    static = rows["distill_bearing_m2"].split(" | ")
+    assert static[2] == "2" and static[3].startswith("0.300 ± 0.141")
+    assert static[9] == "3.00 (greedy-local)" and static[10] == "50x |"  # 1000 ms / mean 20 ms
+    brownian = rows["distill_brownian_bearing_m2"].split(" | ")
+    assert brownian[9] == "0.90 (lookahead)"  # moving bearing targets: held against lookahead
+    assert lt.main(["--data", str(tmp_path)]) == 0
+
+
+def test_a_cell_without_planner_rows_has_no_ratio(tmp_path):
+    lt = _module()
+    (tmp_path / "x_s0.json").write_text(json.dumps([_result("checkpoint", 0.2, 10.0)]))
+    line = lt.table(lt.load(tmp_path)).splitlines()[2]
+    assert line.endswith("| — | — |")
+
+
+@pytest.mark.parametrize(
+    "motion, sensor, want",
+    [
+        ("static", "bearing", "greedy-local"),
+        ("brownian", "range", "greedy-local"),
+        ("brownian", "bearing", "lookahead"),
+    ],
+)
+def test_reference_planner(motion, sensor, want):
+    assert _module().reference({"target_motion": motion, "sensor": sensor}) == want
