@@ -5,7 +5,8 @@
 
 Each ``EXPERIMENT_sSEED.json`` is one ``python -m activeloc.evaluate --compare ... --json``
 output: the trained actor (policy ``checkpoint``) and, for seed 0, the planners on the same 100
-episodes. One row per experiment and number of targets: the actor's mean / median / p95 (mean
+episodes (planners scored on the same problem in any file serve every experiment there). One row
+per experiment and number of targets: the actor's mean / median / p95 (mean
 and spread over seeds when there are several), the planners' means, the actor's mean over the
 reference planner's (``lookahead`` on moving bearing targets, else ``greedy-local``) and the
 reference's decision time over the actor's. Reads files only; nothing is run.
@@ -29,21 +30,31 @@ def reference(config: dict) -> str:
     return "lookahead" if moving and config["sensor"] == "bearing" else "greedy-local"
 
 
+def problem(config: dict) -> tuple:
+    """The cell a result belongs to: planners scored on it serve every experiment there."""
+    return tuple(config.get(k) for k in ("sensor", "num_targets", "target_motion", "grid_size"))
+
+
 def load(data: Path) -> dict:
-    """(experiment, m) -> {"seeds": {seed: actor result}, "planners": {name: result}}."""
+    """(experiment, m) -> {"seeds": {seed: actor result}, "planners": {name: result}}; the
+    planners are those of any file evaluated on the same problem (sensor, m, motion, grid)."""
     cells = defaultdict(lambda: {"seeds": {}, "planners": {}})
+    planners = defaultdict(dict)
     for path in sorted(data.glob("*_s*.json")):
         match = re.fullmatch(r"(.+)_s(\d+)", path.stem)
         if match is None:
             continue
         exp, seed = match.group(1), int(match.group(2))
         for res in json.loads(path.read_text()):
-            cell = cells[(exp, res["config"]["num_targets"])]
             name = res["config"]["policy"]
             if name in ("checkpoint", "td3"):
+                cell = cells[(exp, res["config"]["num_targets"])]
                 cell["seeds"][seed] = res
+                cell["problem"] = problem(res["config"])
             elif name in PLANNERS:
-                cell["planners"][name] = res
+                planners[problem(res["config"])][name] = res
+    for cell in cells.values():
+        cell["planners"] = planners.get(cell.get("problem"), {})
     return cells
 
 

@@ -19,6 +19,7 @@ def _module():
 
 def _result(policy, mean, ms, m=2, motion="static", sensor="bearing"):
     config = {"policy": policy, "num_targets": m, "target_motion": motion, "sensor": sensor}
+    config["grid_size"] = 64
     return {
         "config": config,
         "final_error_mean": mean,
@@ -43,11 +44,16 @@ def test_rows_average_the_seeds_and_compare_with_the_cell_reference(tmp_path):
     ]
     (tmp_path / "distill_brownian_bearing_m2_s0.json").write_text(json.dumps(moving))
     (tmp_path / "notes.json").write_text("[]")  # not EXPERIMENT_sSEED: ignored
+    # another experiment on the same problem: held against the planners of the first file
+    (tmp_path / "finetune_bearing_m2_s0.json").write_text(
+        json.dumps([_result("checkpoint", 0.05, 10)])
+    )
     text = lt.table(lt.load(tmp_path))
     rows = {line.split(" | ")[0][2:]: line for line in text.splitlines()[2:]}
     static = rows["distill_bearing_m2"].split(" | ")
     assert static[2] == "2" and static[3].startswith("0.300 ± 0.141")
     assert static[9] == "3.00 (greedy-local)" and static[10] == "50x |"  # 1000 ms / mean 20 ms
+    assert rows["finetune_bearing_m2"].split(" | ")[9] == "0.50 (greedy-local)"
     brownian = rows["distill_brownian_bearing_m2"].split(" | ")
     assert brownian[9] == "0.90 (lookahead)"  # moving bearing targets: held against lookahead
     assert lt.main(["--data", str(tmp_path)]) == 0
