@@ -13,3 +13,6 @@ run time_feature model.time_feature=true
 run info_gain env.reward=info_gain
 run n_steps3 replay_buffer.n_steps=3
 run stats_time model.belief_stats=true model.time_feature=true
+# combinations of the options that helped alone
+run info_gain_time env.reward=info_gain model.time_feature=true
+run info_gain_stats_time env.reward=info_gain model.belief_stats=true model.time_feature=true
