@@ -299,14 +299,19 @@ def evaluate(cfg: EvalConfig) -> dict:
 def compare(
     policies, sensors, num_targets, base: EvalConfig, progress=None
 ) -> tuple[list[dict], str]:
-    """The paper's Table I / II layout: one row per (sensor, policy), one column per m."""
+    """The paper's Table I / II layout: one row per (sensor, policy), one column per m.
+
+    ``base.checkpoint`` is used by a ``checkpoint`` (or ``td3``) entry of ``policies``, so a
+    trained actor is scored next to the planners on the same episodes."""
     rows, results = [], []
     for sensor in sensors:
         for name in policies:
             row = {"sensor": sensor, "policy": name}
             for m in num_targets:
                 env = replace(base.env, sensor=sensor, num_targets=m)
-                res = evaluate(replace(base, policy=name, env=env))
+                # --checkpoint belongs to the 'checkpoint' entry; the planners beside it get none
+                ckpt = base.checkpoint if name in CHECKPOINT_POLICIES else None
+                res = evaluate(replace(base, policy=name, env=env, checkpoint=ckpt))
                 results.append(res)
                 row[m] = res
                 if progress:

@@ -249,3 +249,20 @@ def test_compare_progress_names_the_other_reference_point(capsys):
     assert "against the initial positions" in capsys.readouterr().err
     assert ev.main([*args, "--error-reference", "initial"]) == 0
     assert "against the current positions" in capsys.readouterr().err
+
+
+def test_compare_scores_a_checkpoint_next_to_the_planners(tmp_path, capsys):
+    from activeloc.checkpoint import FORMAT, VERSION, save_checkpoint
+    from activeloc.models import ModelSpec, make_actor
+
+    spec = ModelSpec(obs="multimodal", sensor="bearing", num_targets=2, hidden=(16, 16))
+    torch.manual_seed(0)
+    state = {"format": FORMAT, "version": VERSION, "model": spec.to_dict()}
+    state["actor"] = make_actor(spec).state_dict()
+    ckpt = save_checkpoint(state, tmp_path / "last.pt")
+    args = [*SMALL, "--compare", "checkpoint,random", "--checkpoint", str(ckpt), "--json"]
+    assert ev.main(args) == 0
+    results = json.loads(capsys.readouterr().out)
+    assert [r["config"]["policy"] for r in results] == ["checkpoint", "random"]
+    assert results[0]["config"]["checkpoint"] == str(ckpt)
+    assert results[1]["config"]["checkpoint"] is None  # the planner ran without it
