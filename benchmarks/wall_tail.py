@@ -24,7 +24,13 @@ import argparse
 
 import torch
 
-from activeloc.evaluate import EvalConfig, load_policy, make_eval_env, run_episodes
+from activeloc.evaluate import (
+    CHECKPOINT_POLICIES,
+    EvalConfig,
+    load_policy,
+    make_eval_env,
+    run_episodes,
+)
 
 
 def wall_report(stats, area: float, step: float, margin: float) -> dict:
@@ -75,8 +81,8 @@ def critic_report(path, cfg: EvalConfig) -> dict:
         bearing_encoding=spec.bearing_encoding,
         belief_stats=spec.belief_stats,
         time_feature=spec.time_feature,
-        num_targets=cfg.num_targets,
-        grid_size=cfg.grid_size,
+        num_targets=cfg.env.num_targets,
+        grid_size=cfg.env.grid_size,
         batch_size=(cfg.episodes,),
         seed=cfg.seed,
     )
@@ -112,8 +118,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     cfg = EvalConfig(
-        num_targets=args.num_targets,
-        grid_size=args.grid_size,
+        env={"num_targets": args.num_targets, "grid_size": args.grid_size},
         episodes=args.episodes,
         seed=args.seed,
     )
@@ -124,7 +129,8 @@ def main(argv=None) -> None:
     print(head)
     for name in args.policies.split(","):
         env = make_eval_env(cfg)
-        policy = load_policy(name, env, args.checkpoint, seed=args.seed)
+        ckpt = args.checkpoint if name in CHECKPOINT_POLICIES else None
+        policy = load_policy(name, env, ckpt, seed=args.seed)
         p = env.params
         rep = wall_report(run_episodes(env, policy), p.area_size, p.step_size, args.margin)
         for group, r in rep.items():
