@@ -24,8 +24,10 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
   max_steps: 50  # episode length (paper: 50)
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
-  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity;
-                 # info_gain: decrease of the beliefs' total entropy (nats, no truth)
+  reward: info_gain  # info_gain: decrease of the beliefs' total entropy (nats, no truth); error:
+                     # -mean localization error (authors' code); belief: -mean image intensity.
+                     # 12k-frame multimodal ablation (docs/learning.md): info_gain + time_feature
+                     # 0.29 mean, error reward 0.64
   num_envs: 16  # envs stepped as one batch by the collector
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
@@ -41,7 +43,7 @@ model:  # networks (activeloc.models.ModelSpec)
   hidden: [256, 256]  # actor and critic MLP heads
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
-  time_feature: false  # true: the remaining episode time (time_left) next to the robot position
+  time_feature: true  # the remaining episode time (time_left) next to the robot position
   heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
                   # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)

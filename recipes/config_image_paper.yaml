@@ -12,12 +12,16 @@ num_threads: null  # torch's default thread count
 
 env:
   grid_size: 200  # paper
+  reward: error  # the authors' code (the CPU default is info_gain)
   num_envs: 32  # batched on the GPU
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
 
 model:
   encoder: resnet34  # paper
   image_size: 64  # the design's default S
+  heading: tanh  # the paper's actor (the CPU default: atan2 heading, time feature)
+  heading_scale: 1.0  # pi tanh(u)
+  time_feature: false
 
 collector:
   total_frames: 250_000  # ~5000 episodes of 50 steps (the authors trained 4000 x 60)

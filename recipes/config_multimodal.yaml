@@ -24,8 +24,10 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   grid_size: 64  # G: histogram cells per side of each belief (paper: 200)
   max_steps: 50  # episode length (paper: 50)
   target_motion: static  # static or brownian (per-step covariance 0.1 I)
-  reward: error  # error: -mean localization error (authors' code); belief: -mean image intensity;
-                 # info_gain: decrease of the beliefs' total entropy (nats, no truth)
+  reward: info_gain  # info_gain: decrease of the beliefs' total entropy (nats, no truth); error:
+                     # -mean localization error (authors' code); belief: -mean image intensity.
+                     # 12k-frame multimodal ablation (docs/learning.md): info_gain + time_feature
+                     # 0.29 mean, error reward 0.64
   num_envs: 16  # envs stepped as one batch by the collector
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
@@ -41,7 +43,7 @@ model:  # networks (activeloc.models.ModelSpec)
   normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
   belief_stats: false  # true: + per target the belief's mean, std (x, y), correlation, entropy
-  time_feature: false  # true: + the remaining episode time (max_steps - step) / max_steps
+  time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
 
 collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)

@@ -220,7 +220,10 @@ def test_default_configs_are_valid_and_the_cli_reports_bad_values(tmp_path):
 
 
 def test_make_env_keys_match_the_model_spec():
-    cfg = config("config_multimodal", ["env.num_targets=3"])
-    spec = T.make_model_spec(cfg)
-    env = make_env("multimodal", num_targets=3, grid_size=16)
-    assert env.reset()["observation"].shape[-1] == spec.observation_size()
+    for extra in ([], ["model.time_feature=false"], ["model.belief_stats=true"]):
+        cfg = config("config_multimodal", ["env.num_targets=3", *extra])
+        spec = T.make_model_spec(cfg)
+        env = T.make_train_env(cfg, spec, "cpu")  # the recipe's env, transforms included
+        assert env.reset()["observation"].shape[-1] == spec.observation_size()
+    plain = make_env("multimodal", num_targets=3, grid_size=16)  # the paper's vector: 2 + 4m
+    assert plain.reset()["observation"].shape[-1] == 2 + 4 * 3
