@@ -38,6 +38,7 @@ ALGO = "distill"
 def train(cfg) -> dict:
     # ---- config, run folder, logger; the observation is the config's (or the resumed run's)
     obs = D.recipe_obs(cfg)
+    cfg = D.for_obs(cfg, obs)  # the image actor: no belief_stats (a multimodal field)
     cfg, resumed, device, run_dir, logger = T.start_run(cfg, f"distill_{obs}", obs, ALGO)
 
     # ---- env, actor, expert, loss, optimizer, aggregated dataset

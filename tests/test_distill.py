@@ -209,22 +209,30 @@ def test_resume_keeps_the_dataset_optimizer_and_schedule(tmp_path):
 
 @pytest.mark.slow
 def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
+    # The distill default reads the belief statistics; the TD3 configs' vector does not.
     out = recipe("distill").train(config([f"run_dir={tmp_path}", "eval.final_episodes=0"]))
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
-        # The distill default keeps the tanh heading; the TD3 configs default to atan2.
         overrides = ["env.grid_size=16", "env.max_steps=10"]
         td3_cfg = compose(
-            config_name="config_multimodal", overrides=[*overrides, "model.heading=tanh"]
+            config_name="config_multimodal", overrides=[*overrides, "model.belief_stats=true"]
         )
-        atan2_cfg = compose(config_name="config_multimodal", overrides=overrides)
-    atan2 = T.make_model_spec(atan2_cfg)
-    with pytest.raises(CheckpointError, match=r"heading: checkpoint 'tanh', this run 'atan2'"):
-        D.init_actor_from(make_actor(atan2), atan2, out["checkpoint"])
+        plain_cfg = compose(config_name="config_multimodal", overrides=overrides)
+    plain = T.make_model_spec(plain_cfg)
+    with pytest.raises(CheckpointError, match=r"belief_stats: checkpoint True, this run False"):
+        D.init_actor_from(make_actor(plain), plain, out["checkpoint"])
     spec = T.make_model_spec(td3_cfg)  # the TD3 recipe's networks
     fresh = make_actor(spec)
     info = D.init_actor_from(fresh, spec, out["checkpoint"])
     assert info["algorithm"] == "distill" and info["progress"]["frames"] == 160
-    env = make_env("multimodal", grid_size=16, max_steps=10, num_targets=2, batch_size=(6,))
+    env = make_env(
+        "multimodal",
+        grid_size=16,
+        max_steps=10,
+        num_targets=2,
+        batch_size=(6,),
+        belief_stats=True,
+        time_feature=True,
+    )
     td = env.reset()
     deployed = load_actor(out["checkpoint"], env)
     torch.testing.assert_close(fresh(td.clone())["action"], deployed(td.clone())["action"])
@@ -242,14 +250,13 @@ def _td3_config(overrides):
 
 @pytest.mark.slow
 def test_init_from_fine_tunes_a_distilled_actor_after_a_critic_warm_up(tmp_path):
-    heading = ["model.heading=atan2"]  # the TD3 configs' heading, chosen for the distilled run
     distilled = recipe("distill").train(
-        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0", *heading])
+        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0"])
     )
     source = load_checkpoint(distilled["checkpoint"])["actor"]
     td3 = recipe("td3_multimodal")
     init = [f"init_from={distilled['checkpoint']}", "collector.init_random_frames=0"]
-    init += ["eval.final_episodes=0"]
+    init += ["eval.final_episodes=0", "model.belief_stats=true"]  # the distilled actor's input
 
     # Frozen for the whole run: the critics and targets learn, the actor is the distilled one.
     frozen = td3.train(
@@ -289,13 +296,14 @@ def test_td3_config_rejects_a_bad_init_from(overrides, error, message):
 @pytest.mark.slow
 def test_init_from_an_actor_for_other_networks_exits_with_the_fields(tmp_path):
     distilled = recipe("distill").train(
-        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0"])  # tanh heading
+        config([f"run_dir={tmp_path / 'distill'}", "eval.final_episodes=0", "model.heading=tanh"])
     )
     out = run(
         [
             str(RECIPES / "td3_multimodal.py"),
             *TD3_TINY,
             f"init_from={distilled['checkpoint']}",
+            "model.belief_stats=true",
             f"run_dir={tmp_path / 'td3'}",
         ],
         tmp_path,
@@ -329,7 +337,8 @@ def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
         T.validate_config(compose(config_name="config_distill"), "multimodal", "distill")
         image = compose(config_name="config_distill", overrides=["model.obs=image"])
-        T.validate_config(image, "image", "distill")
+        T.validate_config(D.for_obs(image, "image"), "image", "distill")
+        assert image.model.belief_stats  # a copy: the composed config is left as it was
     bad = run(
         [str(RECIPES / "distill.py"), "model.obs=video", f"run_dir={tmp_path}"], tmp_path, HERE
     )

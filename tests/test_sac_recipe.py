@@ -86,7 +86,8 @@ def test_td3_multimodal_with_two_collector_processes(tmp_path):
     state = load_checkpoint(out["checkpoint"])
     assert state["progress"]["frames"] == 160 and state["progress"]["updates"] > 0
     assert set(out["results"]) == {"td3", "random"}
-    policy = load_actor(out["checkpoint"], make_env("multimodal", grid_size=16, num_targets=2))
+    env = make_env("multimodal", grid_size=16, num_targets=2, max_steps=10)  # the time feature's
+    policy = load_actor(out["checkpoint"], env)
     assert policy.spec.obs == "multimodal"
 
 

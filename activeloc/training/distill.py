@@ -21,7 +21,7 @@ from __future__ import annotations
 import time
 
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
@@ -36,6 +36,7 @@ __all__ = [
     "LEARNER_KEY",
     "validate",
     "recipe_obs",
+    "for_obs",
     "heading_loss",
     "heading_error",
     "HeadingLoss",
@@ -98,6 +99,22 @@ def recipe_obs(cfg: DictConfig) -> str:
     if obs not in OBS_KINDS:
         raise ConfigError(f"model.obs must be one of {list(OBS_KINDS)}, got {obs!r}")
     return obs
+
+
+def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
+    """The config with the multimodal-only ``model.belief_stats`` off for the image actor.
+
+    One distill config serves both observations, and its model fields of the other observation
+    are ignored; ``belief_stats`` is the one such field a model spec refuses (the image already
+    is the whole belief), so it is switched off here, in a copy, and the run's saved config says
+    so. A resumed run keeps its own config.
+    """
+    if obs != "image" or cfg.resume or not OmegaConf.select(cfg, "model.belief_stats"):
+        return cfg
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        cfg.model.belief_stats = False
+    return cfg
 
 
 # ------------------------------------------------------------------------ the periodic loss
@@ -257,7 +274,7 @@ _ACTOR_FIELDS = {
         "encoder_hidden",
         "sensor",
     ),
-    "multimodal": ("sensor", "num_targets", "normalize", "bearing_encoding"),
+    "multimodal": ("sensor", "num_targets", "normalize", "bearing_encoding", "belief_stats"),
 }
 
 
@@ -268,7 +285,8 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
-    latent, sensor; multimodal: sensor, ``num_targets``, normalization, bearing encoding); an
+    latent, sensor; multimodal: sensor, ``num_targets``, normalization, bearing encoding,
+    ``belief_stats``); an
     image actor may change ``num_targets``, as its input has the same size for any number.
     Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
