@@ -167,12 +167,14 @@ class BeliefStatistics(NamedTuple):
 def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     """Posterior mean, standard deviations, correlation and entropy of each normalized histogram.
 
-    Every cell counts at its centre. One ``exp`` pass serves the moments and the entropy.
+    Every cell counts at its centre. One ``exp`` pass serves the moments and the entropy, and
+    the only full-size tensor made is ``h`` (the shifted ``exp``, computed in place): the entropy
+    reads ``sum h log_belief`` as a dot product instead of a product tensor.
     """
     G = log_belief.shape[-1]
     coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
-    shifted = log_belief - log_belief.amax((-2, -1), keepdim=True)
-    h = shifted.exp()  # the only exp pass; the sums below are divided by z, not h itself
+    top = log_belief.amax((-2, -1), keepdim=True)  # (*B, m, 1, 1)
+    h = (log_belief - top).exp_()  # the sums below are divided by z, not h itself
     hy = h.sum(-1)  # (*B, m, G): unnormalized marginal of y (rows)
     z = hy.sum(-1)  # (*B, m), >= 1 (the maximal cell is exp(0))
     py, px = hy / z.unsqueeze(-1), h.sum(-2) / z.unsqueeze(-1)
@@ -185,7 +187,9 @@ def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     sx, sy = vx.sqrt(), vy.sqrt()
     denom = sx * sy
     corr = torch.where(denom > 0, cov / denom.clamp_min(_TINY), torch.zeros_like(cov))
-    ent = z.log() - (h * shifted).sum((-2, -1)) / z
+    # H = log z - sum h (log_belief - top) / z, with the dot product taken over each plane
+    dot = torch.linalg.vecdot(h.flatten(-2), log_belief.flatten(-2))  # (*B, m)
+    ent = z.log() - dot / z + top.flatten(-3)
     return BeliefStatistics(
         torch.stack((mx, my), -1), torch.stack((sx, sy), -1), corr.clamp(-1.0, 1.0), ent
     )

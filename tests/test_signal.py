@@ -59,6 +59,9 @@ def test_belief_statistics_match_a_numpy_computation():
             np.testing.assert_allclose(st.corr[i, j].item(), corr, rtol=1e-4, atol=1e-6)
             np.testing.assert_allclose(st.entropy[i, j].item(), ent, rtol=1e-5)
     assert (st.corr > 0.2).all()  # the blob's tilt is seen
+    shifted = B.statistics(lb - 7.5, area)  # an unnormalized log belief: the same histogram
+    torch.testing.assert_close(shifted.entropy, st.entropy, atol=1e-5, rtol=0)
+    torch.testing.assert_close(shifted.std, st.std)
     torch.testing.assert_close(B.entropy(lb), st.entropy)
     torch.testing.assert_close(st.mean, B.estimate(lb, area, "mean"))
 
