@@ -18,6 +18,7 @@ import argparse
 import json
 import re
 import statistics
+import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -45,7 +46,11 @@ def load(data: Path) -> dict:
         if match is None:
             continue
         exp, seed = match.group(1), int(match.group(2))
-        for res in json.loads(path.read_text()):
+        text = path.read_text()
+        if not text.strip():  # an evaluation still running writes its JSON at the end
+            print(f"skipped (empty): {path}", file=sys.stderr)
+            continue
+        for res in json.loads(text):
             name = res["config"]["policy"]
             if name in ("checkpoint", "td3"):
                 cell = cells[(exp, res["config"]["num_targets"])]
