@@ -167,8 +167,9 @@ def check_same_episodes(runs: list[dict]) -> None:
     for run in runs[1:]:
         for key in EPISODE_FIELDS:
             a, b = _select(first["config"], key), _select(run["config"], key)
-            if key == "env":  # the collector's batch of envs does not change the episodes
-                a, b = ({k: v for k, v in d.items() if k != "num_envs"} for d in (a, b))
+            if key == "env":  # the training batch, the reward and compiling leave the episodes
+                same = ("num_envs", "reward", "compile")  # (and the errors) as they are
+                a, b = ({k: v for k, v in d.items() if k not in same} for d in (a, b))
             if a != b:
                 raise ValueError(
                     f"{run['run_dir']} and {first['run_dir']} evaluate on different episodes "
