@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import time
 from pathlib import Path
 
@@ -87,7 +88,11 @@ def main(argv=None) -> int:
     print("| experiment | m | actor ms | planner | planner ms | planner / actor |")
     print("|---|---|---|---|---|---|")
     for path in sorted(args.data.glob("*_s0.json")):
-        for result in json.loads(path.read_text()):
+        text = path.read_text()
+        if not text.strip():  # an evaluation still running writes its JSON at the end
+            print(f"skipped (empty): {path}", file=sys.stderr)
+            continue
+        for result in json.loads(text):
             if result["config"]["policy"] not in ("checkpoint", "td3"):
                 continue
             row = measure(result, args.episodes, args.warmup, args.steps, args.repeats)
