@@ -3,7 +3,8 @@
 #
 # The actor sees (robot position, measurements, estimates), scaled to [0, 1] with bearings as
 # (cos, sin) pairs, and the remaining time: 2 + 4m + 1 numbers. CPU default, sized for a
-# 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64 grid (cell 0.31; the env runs ~3x faster than at 200 x 200).
+# 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64 grid (cell 0.31; the env
+# runs ~3x faster than at 200 x 200).
 # Measured here (48k frames, 12-21 min of training on the shared 2 cores; 100 episodes, seed 0):
 # final error 0.223 / 0.270 / 0.245 mean for seeds 0 / 1 / 2, against random 2.47 and
 # greedy-local 0.14 (docs/results.md, learned policies). The atan2 heading, the information-gain
