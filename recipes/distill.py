@@ -113,9 +113,7 @@ def train(cfg) -> dict:
         metrics["train/heading_error_deg"] = math.degrees(err)
         policy.beta = D.beta_at(cfg, progress["frames"] // fpb)  # the next iteration's mixture
         book.finish(batch, metrics)
-    book.close()
-    if collector is not None:
-        collector.shutdown()
+    book.close(collector)
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()

@@ -104,9 +104,7 @@ def train(cfg) -> dict:
                 losses.append(update(minibatch))
         metrics = {key: torch.stack([d[key] for d in losses]).mean().item() for key in losses[0]}
         book.finish(batch, metrics)
-    book.close()
-    if collector is not None:
-        collector.shutdown()
+    book.close(collector)
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()

@@ -98,13 +98,11 @@ def train(cfg) -> dict:
                 sample = buffer.sample()
                 losses.append(update(sample))
                 # SACLoss weighted its critic loss by priority_weight and wrote |Q - target|
-                T.update_priorities(buffer, sample, sample.get("td_error", None))
+                T.update_priorities(buffer, sample, sample["td_error"])
             for key in losses[0]:
                 metrics[key] = torch.stack([d[key] for d in losses]).mean().item()
         book.finish(batch, metrics)
-    book.close()
-    if collector is not None:
-        collector.shutdown()
+    book.close(collector)
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()

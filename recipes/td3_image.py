@@ -87,10 +87,10 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
         metrics = {}
         if len(buffer) >= max(cfg.optim.learning_starts, cfg.optim.batch_size):
             losses = []
+            train_actor = not T.td3.actor_frozen(cfg, progress["frames"])  # critic warm-up
             for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
                 progress["updates"] += 1
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
-                train_actor = not T.td3.actor_frozen(cfg, progress["frames"])  # critic warm-up
                 sample = buffer.sample()
                 out = update(sample, update_actor, train_actor)
                 T.update_priorities(buffer, sample, out.pop("td_error"))  # prioritized replay only
@@ -101,9 +101,7 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
                     metrics[key] = torch.stack(vals).mean().item()
         metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
         book.finish(batch, metrics)
-    book.close()
-    if collector is not None:
-        collector.shutdown()
+    book.close(collector)
 
     # ---- final checkpoint, curves, evaluation against the baselines
     checkpoint()

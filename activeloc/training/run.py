@@ -293,8 +293,12 @@ class Bookkeeper:
         self.bar.set_postfix(self.shown, refresh=False)
         self.bar.update(frames)
 
-    def close(self) -> None:
+    def close(self, collector=None) -> None:
+        """The loop's end: close the progress bar and shut ``collector`` down (None: a resumed
+        run that had no frames left to collect)."""
         self.bar.close()
+        if collector is not None:
+            collector.shutdown()
 
 
 def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, label="td3") -> dict:
