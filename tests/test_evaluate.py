@@ -252,14 +252,13 @@ def test_compare_progress_names_the_other_reference_point(capsys):
 
 
 def test_compare_scores_a_checkpoint_next_to_the_planners(tmp_path, capsys):
-    from activeloc.checkpoint import FORMAT, VERSION, save_checkpoint
-    from activeloc.models import ModelSpec, make_actor
+    from test_checkpoint import actor_checkpoint
+
+    from activeloc.checkpoint import save_checkpoint
+    from activeloc.models import ModelSpec
 
     spec = ModelSpec(obs="multimodal", sensor="bearing", num_targets=2, hidden=(16, 16))
-    torch.manual_seed(0)
-    state = {"format": FORMAT, "version": VERSION, "model": spec.to_dict()}
-    state["actor"] = make_actor(spec).state_dict()
-    ckpt = save_checkpoint(state, tmp_path / "last.pt")
+    ckpt = save_checkpoint(actor_checkpoint(spec)[0], tmp_path / "last.pt")
     args = [*SMALL, "--compare", "checkpoint,random", "--checkpoint", str(ckpt), "--json"]
     assert ev.main(args) == 0
     results = json.loads(capsys.readouterr().out)

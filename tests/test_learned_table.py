@@ -2,19 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import pytest
-from test_recipes import ROOT
+from test_recipes import benchmark
 
 
 def _module():
-    path = ROOT / "benchmarks" / "learned_table.py"
-    spec = importlib.util.spec_from_file_location("learned_table", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark("learned_table")
 
 
 def _result(policy, mean, ms, m=2, motion="static", sensor="bearing"):

@@ -52,6 +52,14 @@ def recipe(name: str):
     return module
 
 
+def benchmark(name: str):
+    """benchmarks/<name>.py as a module (the folder is not a package)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def run(args, cwd, env_extra=None):
     env = {**os.environ, **(env_extra or {})}
     return subprocess.run(

@@ -2,26 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
 
 import pytest
-from test_recipes import ROOT, TINY, config, recipe
+from test_recipes import TINY, benchmark, config, recipe
 
 from activeloc.checkpoint import load_checkpoint
 
-
-def bench():
-    path = ROOT / "benchmarks" / "time_to_quality.py"
-    spec = importlib.util.spec_from_file_location("time_to_quality", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-TTQ = bench()
+TTQ = benchmark("time_to_quality")
 
 
 @pytest.fixture(scope="module")
