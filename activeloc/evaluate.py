@@ -42,6 +42,7 @@ __all__ = [
     "summarize",
     "evaluate",
     "load_policy",
+    "reference_planner",
     "compare",
     "plot_curves",
     "main",
@@ -69,6 +70,13 @@ class EpisodeStats:
 # The policy names that load a trained actor from --checkpoint ("td3": the name before SAC, PPO
 # and distilled actors shared the checkpoint format).
 CHECKPOINT_POLICIES = ("checkpoint", "td3")
+
+
+def reference_planner(config: dict) -> str:
+    """The planner a learned policy is held against in a cell (an evaluation's ``config``): the
+    best practical one measured here, Lookahead on moving bearing targets, else Greedy-Local."""
+    moving = config["target_motion"] != "static"
+    return "lookahead" if moving and config["sensor"] == "bearing" else "greedy-local"
 
 
 def load_policy(name: str, env: ActiveLocalizationEnv, checkpoint: str | None = None, seed=0):

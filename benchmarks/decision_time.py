@@ -26,11 +26,7 @@ from pathlib import Path
 import torch
 
 from activeloc.evaluate import EvalConfig, load_policy, make_eval_env
-
-
-def reference(config: dict) -> str:
-    moving = config["target_motion"] != "static"
-    return "lookahead" if moving and config["sensor"] == "bearing" else "greedy-local"
+from activeloc.evaluate import reference_planner as reference
 
 
 def _ms(policy, td, steps: int) -> float:

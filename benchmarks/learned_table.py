@@ -22,13 +22,9 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+from activeloc.evaluate import reference_planner as reference  # the cell's bar
+
 PLANNERS = ("random", "offline-fisher", "greedy-local", "lookahead")
-
-
-def reference(config: dict) -> str:
-    """The planner a learned row is held against: the best practical one for the cell."""
-    moving = config["target_motion"] != "static"
-    return "lookahead" if moving and config["sensor"] == "bearing" else "greedy-local"
 
 
 def problem(config: dict) -> tuple:
