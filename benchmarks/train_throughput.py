@@ -37,23 +37,7 @@ PHASES = ("collect", "extend", "sample", "update", "other")
 
 def make_update(impl, cfg, spec, loss, target_updater, optim):
     if impl == "torchrl":
-
-        def update(sample, update_actor):
-            q_loss, _ = loss.value_loss(sample)
-            optim["critic"].zero_grad(set_to_none=True)
-            q_loss.backward()
-            optim["critic"].step()
-            out = {"train/q_loss": q_loss.detach()}
-            if update_actor:
-                a_loss, _ = loss.actor_loss(sample)
-                optim["actor"].zero_grad(set_to_none=True)
-                a_loss.backward()
-                optim["actor"].step()
-                target_updater.step()
-                out["train/actor_loss"] = a_loss.detach()
-            return out
-
-        return update
+        return T.td3.torchrl_update(loss, target_updater, optim)
     return T.td3.TD3Update(cfg, spec, loss, optim)
 
 

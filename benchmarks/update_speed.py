@@ -80,22 +80,9 @@ def build(cfg):
 
 
 def torchrl_update(cfg):
-    """The base commit's recipe update, verbatim in substance."""
+    """The base commit's recipe update: TorchRL's own path (``T.td3.torchrl_update``)."""
     spec, _, _, loss, target_updater, optim = build(cfg)
-
-    def update(sample, update_actor):
-        q_loss, _ = loss.value_loss(sample)
-        optim["critic"].zero_grad(set_to_none=True)
-        q_loss.backward()
-        optim["critic"].step()
-        if update_actor:
-            a_loss, _ = loss.actor_loss(sample)
-            optim["actor"].zero_grad(set_to_none=True)
-            a_loss.backward()
-            optim["actor"].step()
-            target_updater.step()
-
-    return spec, update
+    return spec, T.td3.torchrl_update(loss, target_updater, optim)
 
 
 def plain_update(cfg):

@@ -65,22 +65,6 @@ def sample(spec, n=16) -> TensorDict:
     return TensorDict({**obs(), "action": action, "next": nxt}, batch_size=[n])
 
 
-def torchrl_update(loss, target_updater, optim, td, update_actor):
-    q, _ = loss.value_loss(td)
-    optim["critic"].zero_grad(set_to_none=True)
-    q.backward()
-    optim["critic"].step()
-    out = {"train/q_loss": q.detach()}
-    if update_actor:
-        a, _ = loss.actor_loss(td)
-        optim["actor"].zero_grad(set_to_none=True)
-        a.backward()
-        optim["actor"].step()
-        target_updater.step()
-        out["train/actor_loss"] = a.detach()
-    return out
-
-
 def assert_states_close(a, b, atol):
     sa, sb = a.state_dict(), b.state_dict()
     assert sa.keys() == sb.keys()
@@ -105,7 +89,7 @@ def test_update_matches_torchrl_td3_loss(obs, model, optim):
     for step in range(4):
         update_actor = step % 2 == 1
         torch.manual_seed(100 + step)  # the target smoothing noise
-        want = torchrl_update(ref[3], ref[4], ref[5], td, update_actor)
+        want = T.td3.torchrl_update(ref[3], ref[4], ref[5])(td, update_actor)
         torch.manual_seed(100 + step)
         got = update(td, update_actor)
         got.pop("td_error")

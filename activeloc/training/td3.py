@@ -29,6 +29,7 @@ __all__ = [
     "make_exploration",
     "make_optimizers",
     "TD3Update",
+    "torchrl_update",
 ]
 
 
@@ -297,3 +298,26 @@ class TD3Update:
         elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not
             self.target_step()
         return out
+
+
+def torchrl_update(loss: TD3Loss, target_updater: SoftUpdate, optimizers: dict):
+    """The same update through TorchRL's own path, the reference :class:`TD3Update` is tested
+    and timed against: ``TD3Loss.value_loss`` / ``actor_loss`` on the sample's tensordict and
+    ``SoftUpdate.step``. Returns ``update(sample, update_actor) -> {"train/q_loss", ...}``."""
+
+    def update(sample, update_actor: bool) -> dict:
+        q_loss, _ = loss.value_loss(sample)
+        optimizers["critic"].zero_grad(set_to_none=True)
+        q_loss.backward()
+        optimizers["critic"].step()
+        out = {"train/q_loss": q_loss.detach()}
+        if update_actor:
+            a_loss, _ = loss.actor_loss(sample)
+            optimizers["actor"].zero_grad(set_to_none=True)
+            a_loss.backward()
+            optimizers["actor"].step()
+            target_updater.step()
+            out["train/actor_loss"] = a_loss.detach()
+        return out
+
+    return update
