@@ -76,6 +76,7 @@ optim:
   target_update_polyak: 0.995  # SoftUpdate: target <- 0.995 target + 0.005 online
   policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
   actor_frozen_frames: 0  # the actor keeps its weights (critic and targets train) until this many frames: a warm-up for init_from
+  bc_coef: 0.0  # > 0 (with init_from): TD3+BC-style pull of the actor's headings toward the init_from actor's (0.8 ~ TD3+BC's alpha 2.5)
   policy_noise: 0.4  # target policy smoothing noise std (radians)
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)

@@ -6,6 +6,7 @@
     python recipes/td3_image.py resume=runs/td3_image-.../checkpoints/last.pt
     python recipes/td3_image.py init_from=runs/distill_image-.../checkpoints/last.pt \\
         optim.actor_frozen_frames=4000 collector.init_random_frames=0  # fine-tune a distilled actor
+        # (add optim.bc_coef=0.8 to keep it near its start, TD3+BC-style)
     python -m activeloc.evaluate --policy checkpoint \\
         --checkpoint runs/td3_image-.../checkpoints/last.pt
 
@@ -41,6 +42,8 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     if source is not None:
         frames = source["progress"].get("frames", 0)
         print(f"init_from: the actor of {cfg.init_from} ({source['algorithm']}, {frames} frames)")
+    # optim.bc_coef > 0: a frozen copy of that actor, which the actor loss keeps the policy near
+    anchor = T.td3.make_anchor(cfg, actor, resumed)
     critic = make_critic(spec, device)
     loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
@@ -69,13 +72,14 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
             logger,
             algorithm=ALGO,
             exploration=exploration,
+            anchor=anchor,
         )
         C.save_checkpoint(state, ckpt_path)
 
     # ---- the TD3 update: a critic step, and every policy_update_delay an actor + target step,
     # on the loss's own parameters without its tensordict plumbing (T.td3.TD3Update; same
     # losses as TD3Loss.value_loss / actor_loss, ~1.6x faster on a CPU; compiled if optim.compile)
-    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    update = T.td3.TD3Update(cfg, spec, loss, optim, anchor)
 
     # ---- the loop
     book = T.Bookkeeper(cfg, progress, logger, evaluator, checkpoint)
@@ -95,10 +99,8 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
                 out = update(sample, update_actor, train_actor)
                 T.update_priorities(buffer, sample, out.pop("td_error"))  # prioritized replay only
                 losses.append(out)
-            for key in ("train/q_loss", "train/actor_loss"):
-                vals = [d[key] for d in losses if key in d]
-                if vals:
-                    metrics[key] = torch.stack(vals).mean().item()
+            for key in sorted({k for d in losses for k in d}):  # the q, actor (and anchor) losses
+                metrics[key] = torch.stack([d[key] for d in losses if key in d]).mean().item()
         metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
         book.finish(batch, metrics)
     book.close(collector)

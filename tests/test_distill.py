@@ -280,12 +280,34 @@ def test_init_from_fine_tunes_a_distilled_actor_after_a_critic_warm_up(tmp_path)
     moved = [n for n, v in source.items() if not torch.equal(state["actor"][n], v)]
     assert moved
 
+    # Anchored (optim.bc_coef, TD3+BC-style): the checkpoint keeps the distilled weights as the
+    # anchor, the actor loss logs its distance to them, and a resumed run keeps the same anchor.
+    anchored_cfg = [*init, f"run_dir={tmp_path / 'anchored'}", "optim.bc_coef=0.8"]
+    anchored = td3.train(_td3_config(anchored_cfg))
+    state = load_checkpoint(anchored["checkpoint"])
+    net = {k.removeprefix("module.0.module."): v for k, v in source.items()}
+    assert state["anchor"].keys() == net.keys()
+    for name, value in net.items():
+        torch.testing.assert_close(state["anchor"][name], value, rtol=0, atol=0)
+    assert state["history"]["train/anchor_heading_loss"]
+    resumed = td3.train(
+        _td3_config(
+            [*anchored_cfg, f"resume={anchored['checkpoint']}", "collector.total_frames=240"]
+        )
+    )
+    again = load_checkpoint(resumed["checkpoint"])
+    assert again["progress"]["frames"] > state["progress"]["frames"]
+    for name, value in net.items():
+        torch.testing.assert_close(again["anchor"][name], value, rtol=0, atol=0)
+
 
 @pytest.mark.parametrize(
     "overrides, error, message",
     [
         (["init_from=/no/such/file.pt"], T.ConfigError, "init_from: checkpoint '/no/such/file.pt'"),
         (["optim.actor_frozen_frames=-1"], T.ConfigError, "optim.actor_frozen_frames must be"),
+        (["optim.bc_coef=-0.5"], T.ConfigError, "optim.bc_coef must be"),
+        (["optim.bc_coef=0.8"], T.ConfigError, r"optim.bc_coef > 0 .* needs init_from"),
     ],
 )
 def test_td3_config_rejects_a_bad_init_from(overrides, error, message):

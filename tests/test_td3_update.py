@@ -12,6 +12,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from activeloc import training as T
+from activeloc.checkpoint import CheckpointError
 from activeloc.models import ModelSpec, make_actor, make_critic, make_sac_actor
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -225,3 +226,70 @@ def test_frozen_actor_moves_the_targets_but_not_the_actor():
             assert changed, key  # the critics learned
     target = "target_qvalue_network_params.module.head.0.bias"
     assert not torch.equal(after[target], before[target])  # ... and the targets followed
+
+
+def _anchored(bc_coef, anchor_seed=None):
+    """A TD3Update with ``optim.bc_coef``, anchored to the actor itself or, with
+    ``anchor_seed``, to another randomly initialized actor of the same networks."""
+    cfg, spec, actor, loss, _, optim = setup(
+        "multimodal", model={"heading": "atan2"}, optim={"bc_coef": bc_coef}
+    )
+    source = actor
+    if anchor_seed is not None:
+        torch.manual_seed(anchor_seed)
+        source = make_actor(spec)
+    anchor = T.td3.make_anchor(cfg, source, None)
+    return spec, actor, source, T.td3.TD3Update(cfg, spec, loss, optim, anchor)
+
+
+def test_anchor_at_the_actor_itself_changes_nothing():
+    """1 - cos has zero value and zero gradient at the anchor: a first step anchored to the
+    actor's own weights is the plain TD3 step."""
+    cfg, spec, _, loss, _, optim = setup("multimodal", model={"heading": "atan2"})
+    plain = T.td3.TD3Update(cfg, spec, loss, optim)
+    *_, anchored = _anchored(0.8)
+    td = sample(spec)
+    torch.manual_seed(3)
+    want = plain(td, update_actor=True)
+    torch.manual_seed(3)
+    got = anchored(td, update_actor=True)
+    assert got.pop("train/anchor_heading_loss") == 0
+    for key in want:
+        torch.testing.assert_close(got[key], want[key], atol=0, rtol=0)
+    for key, value in plain.actor_params.items():
+        torch.testing.assert_close(anchored.actor_params[key], value, atol=1e-7, rtol=0)
+
+
+def test_anchor_term_is_td3_bc_with_the_periodic_heading_loss():
+    spec, actor, anchor_actor, update = _anchored(0.8, anchor_seed=5)
+    td = sample(spec)
+    obs = td.select("observation")
+    with torch.no_grad():
+        heading = actor(obs.clone())["action"]
+        anchor_heading = anchor_actor(obs.clone())["action"]
+    got = update(td, update_actor=True)
+    with torch.no_grad():  # the critic the actor step read: after this update's critic step
+        q = update._twin_q(update.critic_params, (obs["observation"],), heading)[0]
+    away = (1 - torch.cos(heading - anchor_heading)).mean()
+    assert away > 0.05  # two random actors disagree, so the term is not trivially zero
+    want = -q.mean() + 0.8 * q.abs().mean() * away
+    torch.testing.assert_close(got["train/anchor_heading_loss"], away, atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(got["train/actor_loss"], want, atol=1e-6, rtol=1e-5)
+
+
+def test_a_strong_anchor_pulls_the_actor_toward_the_anchor_headings():
+    spec, *_, update = _anchored(50.0, anchor_seed=5)
+    td = sample(spec)
+    first = update(td, update_actor=True)["train/anchor_heading_loss"]
+    for _ in range(40):
+        last = update(td, update_actor=True)["train/anchor_heading_loss"]
+    assert last < 0.3 * first
+
+
+def test_an_anchor_is_passed_exactly_when_bc_coef_is_set():
+    cfg, spec, actor, loss, _, optim = setup("multimodal", optim={"bc_coef": 0.5})
+    with pytest.raises(ValueError, match="exactly when optim.bc_coef > 0"):
+        T.td3.TD3Update(cfg, spec, loss, optim)
+    assert T.td3.make_anchor(OmegaConf.create({"optim": {"bc_coef": 0.0}}), actor, None) is None
+    with pytest.raises(CheckpointError, match="no anchor actor"):
+        T.td3.make_anchor(cfg, actor, {"actor": {}})

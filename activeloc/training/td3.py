@@ -17,14 +17,17 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss
 
+from activeloc.checkpoint import CheckpointError
 from activeloc.models import ModelSpec, WrapHeading, tanh_spec, wraps_heading
 from activeloc.sensors import wrap_angle
 from activeloc.training.config import ConfigError, check, validate_off_policy
+from activeloc.training.distill import heading_loss
 
 __all__ = [
     "validate",
     "warm_start",
     "actor_frozen",
+    "make_anchor",
     "make_loss",
     "make_exploration",
     "make_optimizers",
@@ -47,7 +50,13 @@ def validate(cfg: DictConfig) -> None:
         if not isinstance(value, bool):
             raise ConfigError(f"{key} must be true or false, got {value!r}")
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
+    check(cfg, "optim.bc_coef", float, 0, default=0.0)
     init_from = OmegaConf.select(cfg, "init_from", default=None)
+    if OmegaConf.select(cfg, "optim.bc_coef", default=0.0) > 0 and init_from is None:
+        raise ConfigError(
+            "optim.bc_coef > 0 keeps the actor near the actor it started from, so it needs "
+            "init_from=<checkpoint> (a run from scratch has no actor to stay near)"
+        )
     if init_from is not None:
         if not isinstance(init_from, str) or not init_from:
             raise ConfigError(f"init_from must be null or a checkpoint path, got {init_from!r}")
@@ -82,6 +91,27 @@ def actor_frozen(cfg: DictConfig, frames: int) -> bool:
     targets, and the actor keeps its weights.
     """
     return frames < OmegaConf.select(cfg, "optim.actor_frozen_frames", default=0)
+
+
+def make_anchor(cfg: DictConfig, actor, resumed: dict | None) -> dict | None:
+    """The frozen copy of the starting actor that ``optim.bc_coef`` keeps the policy near.
+
+    None while ``optim.bc_coef`` is 0. A fresh run copies ``actor``'s network (call it after
+    :func:`warm_start`, so the copy is the ``init_from`` actor); a resumed run reads the copy
+    its checkpoint saved (``state["anchor"]``), so resuming never changes the anchor.
+    """
+    if OmegaConf.select(cfg, "optim.bc_coef", default=0.0) == 0:
+        return None
+    if resumed is not None:
+        if "anchor" not in resumed:
+            raise CheckpointError(
+                "optim.bc_coef > 0, but the checkpoint holds no anchor actor ('anchor') to resume"
+            )
+        device = next(actor.parameters()).device
+        return {k: v.to(device) for k, v in resumed["anchor"].items()}
+    net = actor[0].module
+    named = [*net.named_parameters(), *net.named_buffers()]
+    return {k: v.detach().clone() for k, v in named}
 
 
 def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss, SoftUpdate]:
@@ -173,10 +203,29 @@ class TD3Update:
     Returns detached losses and ``td_error`` (per sample ``|Q - target|``, for
     :func:`~activeloc.training.update_priorities`; a sample with ``priority_weight`` weights
     the critic loss by it); nothing here synchronizes with the device.
+
+    ``anchor`` (:func:`make_anchor`, with ``optim.bc_coef`` = c > 0) adds a TD3+BC-style term
+    to the actor loss, ``-mean Q + c mean|Q| mean(1 - cos(heading - anchor heading))``: the
+    anchor actor's headings play the dataset actions of TD3+BC, with the periodic heading loss
+    of distillation, and the ``mean|Q|`` factor (not back-propagated) makes c independent of
+    the reward's scale; TD3+BC's alpha corresponds to c = 2 / alpha (c = 0.8 for its 2.5).
     """
 
-    def __init__(self, cfg: DictConfig, spec: ModelSpec, loss: TD3Loss, optimizers: dict):
+    def __init__(
+        self,
+        cfg: DictConfig,
+        spec: ModelSpec,
+        loss: TD3Loss,
+        optimizers: dict,
+        anchor: dict | None = None,
+    ):
         o = cfg.optim
+        self.bc_coef = float(OmegaConf.select(cfg, "optim.bc_coef", default=0.0))
+        if (self.bc_coef > 0) != (anchor is not None):
+            raise ValueError(
+                "TD3Update: pass an anchor (make_anchor) exactly when optim.bc_coef > 0"
+            )
+        self.anchor_params = anchor
         self.obs_keys = list(spec.obs_keys)
         self.actor_net = loss.actor_network[0].module
         self.critic_net = loss.qvalue_network.module
@@ -264,17 +313,26 @@ class TD3Update:
         opt.step()
         return q_loss.detach(), (q.detach() - target).abs().amax(0)
 
-    def actor_step(self, obs) -> torch.Tensor:
+    def actor_step(self, obs) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """The actor step and the soft target update; returns the actor loss and, with an
+        anchor, the mean ``1 - cos`` between the actor's and the anchor's headings."""
         critic = {k: v.detach() for k, v in self.critic_params.items()}
-        q = self._twin_q(critic, obs, self._action(self.actor_params, obs))
-        a_loss = -q[0].mean()
+        action = self._action(self.actor_params, obs)
+        q = self._twin_q(critic, obs, action)[0]
+        a_loss = -q.mean()
+        away = None
+        if self.anchor_params is not None:
+            with torch.no_grad():
+                anchor_action = self._action(self.anchor_params, obs)
+            away = heading_loss(action, anchor_action).mean()
+            a_loss = a_loss + self.bc_coef * q.detach().abs().mean() * away
         opt = self.optim["actor"]
         opt.zero_grad(set_to_none=True)
         a_loss.backward()
         opt.step()
         with torch.no_grad():
             torch._foreach_lerp_(self._targets, self._sources, self.tau)
-        return a_loss.detach()
+        return a_loss.detach(), None if away is None else away.detach()
 
     def target_step(self) -> None:
         """The soft target update alone (an actor step's end, while the actor is frozen)."""
@@ -294,7 +352,9 @@ class TD3Update:
         )
         out = {"train/q_loss": q_loss, "td_error": td_error}
         if update_actor and train_actor:
-            out["train/actor_loss"] = self._actor_step(obs)
+            out["train/actor_loss"], away = self._actor_step(obs)
+            if away is not None:
+                out["train/anchor_heading_loss"] = away
         elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not
             self.target_step()
         return out
