@@ -140,25 +140,12 @@ class DeployedActor(TensorDictModuleBase):
         super().__init__()
         from torchrl.envs import Compose
 
-        from activeloc.transforms import BeliefImage, MultimodalObservation, TimeLeft
+        from activeloc.transforms import observation_transforms
 
         self.spec = spec
-        if spec.obs == "image":
-            parts = [BeliefImage(spec.image_size, dtype=spec.image_dtype, antialias=spec.antialias)]
-            if spec.time_feature:
-                parts.append(TimeLeft(spec.max_steps))
-        else:
-            parts = [
-                MultimodalObservation(
-                    spec.sensor,
-                    spec.area_size,
-                    normalize=spec.normalize,
-                    bearing_encoding=spec.bearing_encoding,
-                    belief_stats=spec.belief_stats,
-                    time_feature=spec.time_feature,
-                    max_steps=spec.max_steps,
-                )
-            ]
+        parts = observation_transforms(
+            spec.obs, spec.sensor, spec.area_size, spec.max_steps, **spec.observation_kwargs()
+        )
         self.observe = Compose(*parts)
         self.in_keys = list(dict.fromkeys(k for t in parts for k in t.in_keys))
         self.out_keys = ["action"]

@@ -144,6 +144,19 @@ class ModelSpec:
             return ["observation"]
         return ["belief_image", "robot_position", *(["time_left"] if self.time_feature else [])]
 
+    def observation_kwargs(self) -> dict:
+        """The observation options of :func:`~activeloc.transforms.make_env` (and
+        :func:`~activeloc.transforms.observation_transforms`) this model was built for."""
+        return dict(
+            image_size=self.image_size,
+            image_dtype=self.image_dtype,
+            antialias=self.antialias,
+            normalize=self.normalize,
+            bearing_encoding=self.bearing_encoding,
+            belief_stats=self.belief_stats,
+            time_feature=self.time_feature,
+        )
+
     def observation_size(self) -> int:
         """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings, plus
         6m with ``belief_stats`` and 1 with ``time_feature``

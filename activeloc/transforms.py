@@ -51,6 +51,7 @@ __all__ = [
     "TimeLeft",
     "RenderPixels",
     "make_env",
+    "observation_transforms",
     "drop_log_belief",
     "OBS_KINDS",
     "BEARING_ENCODINGS",
@@ -461,6 +462,42 @@ def drop_log_belief(td: TensorDictBase) -> TensorDictBase:
     return td.exclude("log_belief", ("next", "log_belief"))
 
 
+def observation_transforms(
+    obs: str,
+    sensor: str,
+    area_size: float,
+    max_steps: int,
+    *,
+    image_size=64,
+    image_dtype="float32",
+    antialias: bool = True,
+    normalize: bool = True,
+    bearing_encoding: str = "cossin",
+    belief_stats: bool = False,
+    time_feature: bool = False,
+) -> list:
+    """The transforms that turn the env's beliefs into the policy's observation, in order:
+    :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
+    ``time_feature``). :func:`make_env` appends them to the env; a deployed actor
+    (:func:`activeloc.checkpoint.load_actor`) applies them to a tensordict of beliefs."""
+    if obs == "multimodal":
+        return [
+            MultimodalObservation(
+                sensor,
+                area_size,
+                normalize=normalize,
+                bearing_encoding=bearing_encoding,
+                belief_stats=belief_stats,
+                time_feature=time_feature,
+                max_steps=max_steps,
+            )
+        ]
+    parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
+    if time_feature:
+        parts.append(TimeLeft(max_steps))
+    return parts
+
+
 def make_env(
     obs: str = "multimodal",
     image_size=64,
@@ -494,22 +531,19 @@ def make_env(
         raise ValueError("belief_stats is an option of obs='multimodal' (the image is the belief)")
     base = ActiveLocalizationEnv(**env_kwargs)
     p = base.params
-    if obs == "multimodal":
-        parts = [
-            MultimodalObservation(
-                p.sensor,
-                p.area_size,
-                normalize=normalize,
-                bearing_encoding=bearing_encoding,
-                belief_stats=belief_stats,
-                time_feature=time_feature,
-                max_steps=p.max_steps,
-            )
-        ]
-    else:
-        parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
-        if time_feature:
-            parts.append(TimeLeft(p.max_steps))
+    parts = observation_transforms(
+        obs,
+        p.sensor,
+        p.area_size,
+        p.max_steps,
+        image_size=image_size,
+        image_dtype=image_dtype,
+        antialias=antialias,
+        normalize=normalize,
+        bearing_encoding=bearing_encoding,
+        belief_stats=belief_stats,
+        time_feature=time_feature,
+    )
     if pixels:
         parts.append(RenderPixels(p.area_size, pixels_size, show_truth=pixels_show_truth))
     return TransformedEnv(base, Compose(*parts))

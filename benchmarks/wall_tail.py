@@ -77,10 +77,7 @@ def critic_report(path, cfg: EvalConfig) -> dict:
 
     env = make_env(
         spec.obs,
-        normalize=spec.normalize,
-        bearing_encoding=spec.bearing_encoding,
-        belief_stats=spec.belief_stats,
-        time_feature=spec.time_feature,
+        **spec.observation_kwargs(),
         num_targets=cfg.env.num_targets,
         grid_size=cfg.env.grid_size,
         batch_size=(cfg.episodes,),

@@ -45,13 +45,7 @@ def make_train_env(cfg: DictConfig, spec: ModelSpec, device) -> TransformedEnv:
     """The batched training env (``env.num_envs`` envs) with the observation the model reads."""
     env = make_env(
         spec.obs,
-        image_size=spec.image_size,
-        image_dtype=spec.image_dtype,
-        antialias=spec.antialias,
-        normalize=spec.normalize,
-        bearing_encoding=spec.bearing_encoding,
-        belief_stats=spec.belief_stats,
-        time_feature=spec.time_feature,
+        **spec.observation_kwargs(),
         batch_size=(cfg.env.num_envs,),
         device=device,
         seed=cfg.seed,
