@@ -53,6 +53,7 @@ __all__ = [
     "SmallCNN",
     "ResNet34Trunk",
     "ImageStateEncoder",
+    "robot_image",
     "make_actor",
     "make_critic",
     "make_sac_actor",
@@ -97,6 +98,9 @@ class ModelSpec:
     bearing_encoding: str = "cossin"  # multimodal: bearings as (cos, sin) or raw angles
     belief_stats: bool = False  # multimodal: + per-target belief mean, std, corr, entropy (6m)
     time_feature: bool = False  # + remaining episode time (vector entry, or time_left by p_t)
+    # image: a second input channel marking the robot's position (a one-pixel Gaussian drawn
+    # by the encoder from robot_position), so the convolutions see it beside the beliefs
+    robot_channel: bool = False
     max_steps: int = 50  # the env's episode length: scales the time feature
 
     def __post_init__(self):
@@ -125,11 +129,13 @@ class ModelSpec:
             fail("area_size", "a finite number > 0")
         if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
             fail("heading_scale", "a number in [1, 4]")
-        for name in ("belief_stats", "time_feature"):
+        for name in ("belief_stats", "time_feature", "robot_channel"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
         if self.belief_stats and self.obs != "multimodal":
             fail("belief_stats", "false for obs='image' (the image already is the whole belief)")
+        if self.robot_channel and self.obs != "image":
+            fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
             fail("max_steps", "an integer >= 1")
         if self.max_steps < 1:
@@ -229,15 +235,25 @@ def _flat_images(image: torch.Tensor) -> tuple[torch.Tensor, torch.Size]:
     return x, lead
 
 
+def robot_image(position: torch.Tensor, area_size: float, size: int) -> torch.Tensor:
+    """(N, 2) world positions -> (N, 1, S, S): a Gaussian of one pixel's standard deviation
+    around each position, 1 at its centre, laid out as the belief image (row = y, column = x,
+    row 0 at y = 0; pixel centres at ``(i + 0.5) L / S``)."""
+    centres = (torch.arange(size, device=position.device, dtype=position.dtype) + 0.5) / size
+    offset = (centres - (position / area_size).unsqueeze(-1)) * size  # (N, 2, S), in pixels
+    g = torch.exp(-0.5 * offset.square())
+    return (g[:, 1, :, None] * g[:, 0, None, :]).unsqueeze(-3)  # (N, 1, S(y), S(x))
+
+
 class SmallCNN(nn.Module):
-    """Three stride-2 3x3 convolutions: (N, 1, S, S) -> (N, 32 * ceil(S / 8)^2) features.
+    """Three stride-2 3x3 convolutions: (N, C, S, S) -> (N, 32 * ceil(S / 8)^2) features.
 
     Cheap enough for a 2-core CPU at S = 32..64, where ResNet-34 is not.
     """
 
-    def __init__(self, image_size: int, channels=(16, 32, 32)):
+    def __init__(self, image_size: int, channels=(16, 32, 32), in_channels: int = 1):
         super().__init__()
-        layers, c_in, s = [], 1, image_size
+        layers, c_in, s = [], in_channels, image_size
         for c in channels:
             layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.ReLU()]
             c_in, s = c, (s + 1) // 2
@@ -249,19 +265,19 @@ class SmallCNN(nn.Module):
 
 
 class ResNet34Trunk(nn.Module):
-    """torchvision ResNet-34, random init, one input channel, classifier removed -> (N, 512).
+    """torchvision ResNet-34, random init, ``in_channels`` inputs, classifier removed -> (N, 512).
 
     Batch norm is replaced by group norm: TorchRL's TD3 loss evaluates the twin critics with
     ``vmap`` over stacked parameters, where batch norm's in-place running statistics cannot be
     updated, and batch statistics of replay samples drift as the buffer fills anyway.
     """
 
-    def __init__(self, groups: int = 32):
+    def __init__(self, groups: int = 32, in_channels: int = 1):
         super().__init__()
         from torchvision.models import resnet34
 
         net = resnet34(weights=None, norm_layer=lambda c: nn.GroupNorm(min(groups, c), c))
-        net.conv1 = nn.Conv2d(1, 64, kernel_size=7, stride=2, padding=3, bias=False)
+        net.conv1 = nn.Conv2d(in_channels, 64, kernel_size=7, stride=2, padding=3, bias=False)
         net.fc = nn.Identity()
         self.net = net
         self.out_features = 512
@@ -274,12 +290,18 @@ class ImageStateEncoder(nn.Module):
     """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t).
 
     With ``spec.time_feature`` a third input, ``time_left`` (*B, 1), sits next to the position:
-    (*B, 3 + c).
+    (*B, 3 + c). With ``spec.robot_channel`` the trunk reads (image, :func:`robot_image`) as two
+    channels: the position then also reaches the convolutions, in the beliefs' own frame.
     """
 
     def __init__(self, spec: ModelSpec):
         super().__init__()
-        self.trunk = ResNet34Trunk() if spec.encoder == "resnet34" else SmallCNN(spec.image_size)
+        c = 1 + int(spec.robot_channel)
+        if spec.encoder == "resnet34":
+            self.trunk = ResNet34Trunk(in_channels=c)
+        else:
+            self.trunk = SmallCNN(spec.image_size, in_channels=c)
+        self.robot_channel = spec.robot_channel
         # The paper's three fully connected layers to the latent; the final LayerNorm + tanh
         # keeps the latent on a fixed scale next to p / L in [0, 1] (as in DrQ / SAC-AE).
         self.fc = nn.Sequential(
@@ -297,6 +319,9 @@ class ImageStateEncoder(nn.Module):
 
     def forward(self, image: torch.Tensor, position: torch.Tensor, *time_left) -> torch.Tensor:
         x, lead = _flat_images(image)
+        if self.robot_channel:
+            spot = robot_image(position.reshape(-1, 2), self.area_size, x.shape[-1])
+            x = torch.cat((x, spot), -3)
         latent = self.fc(self.trunk(x)).reshape(*lead, -1)  # (*B, c)
         return torch.cat((position / self.area_size, *time_left, latent), -1)
 

@@ -42,6 +42,7 @@ model:  # networks (activeloc.models.ModelSpec): the same fields, and so weights
   antialias: true  # image: antialiased resize, so a sharp peak never vanishes when G > S
   latent_dim: 128  # image: c, the paper's latent size
   encoder_hidden: [256, 256]  # image: hidden widths of the three FC layers from encoder to latent
+  robot_channel: false  # image: + a channel marking the robot's position beside the belief image
 
 dagger:
   expert: greedy-local  # any planner of activeloc.planners.PLANNERS; oracles (offline-fisher) read the truth

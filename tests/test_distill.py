@@ -361,6 +361,10 @@ def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
         image = compose(config_name="config_distill", overrides=["model.obs=image"])
         T.validate_config(D.for_obs(image, "image"), "image", "distill")
         assert image.model.belief_stats  # a copy: the composed config is left as it was
+        # ... and the other way round: the image-only robot channel is off for a vector actor
+        vector = compose(config_name="config_distill", overrides=["model.robot_channel=true"])
+        T.validate_config(D.for_obs(vector, "multimodal"), "multimodal", "distill")
+        assert D.for_obs(image, "image").model.belief_stats is False
     bad = run(
         [str(RECIPES / "distill.py"), "model.obs=video", f"run_dir={tmp_path}"], tmp_path, HERE
     )

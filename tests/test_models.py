@@ -9,7 +9,8 @@ import torch
 from tensordict import TensorDict
 from torchrl.objectives import TD3Loss
 
-from activeloc.models import ModelSpec, heading_spec, make_actor, make_critic
+from activeloc.models import ModelSpec, heading_spec, make_actor, make_critic, robot_image
+from activeloc.transforms import BeliefImage
 
 F32_PI = float(torch.tensor(math.pi, dtype=torch.float32))
 
@@ -144,6 +145,8 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
         ({"encoder": "resnet34", "image_size": 16}, "model.image_size"),
         ({"hidden": []}, "model.hidden"),
         ({"image_dtype": "float16"}, "model.image_dtype"),
+        ({"obs": "multimodal", "robot_channel": True}, "model.robot_channel"),
+        ({"robot_channel": 1}, "model.robot_channel"),
     ],
 )
 def test_model_spec_rejects_bad_values_naming_the_field(kwargs, field):
@@ -156,3 +159,42 @@ def test_model_spec_round_trips_through_a_plain_dict():
     assert ModelSpec.from_dict(spec.to_dict()) == spec
     with pytest.raises(ValueError, match="unknown model spec field"):
         ModelSpec.from_dict({**spec.to_dict(), "depth": 3})
+
+
+def test_robot_image_marks_the_robot_in_the_belief_images_frame():
+    """The robot channel's peak lies on the pixel where BeliefImage puts a belief concentrated
+    in the robot's cell: rows are y, columns x, row 0 at y = 0."""
+    S, L = 16, 20.0
+    cell = L / S
+    for ix, iy in ((2, 11), (13, 0), (7, 7)):
+        log_belief = torch.full((1, 1, S, S), -30.0)
+        log_belief[0, 0, iy, ix] = 0.0
+        img = BeliefImage(S, antialias=False)._call(TensorDict({"log_belief": log_belief}, [1]))
+        belief_peak = img["belief_image"][0, 0].argmax()
+        robot = torch.tensor([[(ix + 0.5) * cell, (iy + 0.5) * cell]])
+        spot = robot_image(robot, L, S)
+        assert spot.shape == (1, 1, S, S)
+        assert spot[0, 0].argmax() == belief_peak == iy * S + ix
+        torch.testing.assert_close(spot.amax(), torch.tensor(1.0))  # at the pixel centre
+    # one pixel away the Gaussian (std one pixel) has fallen to exp(-1/2)
+    torch.testing.assert_close(spot[0, 0, 7, 8], torch.tensor(math.exp(-0.5)))
+
+
+def test_robot_channel_feeds_the_position_to_the_convolutions():
+    spec = ModelSpec(obs="image", image_size=16, robot_channel=True)
+    actor, critic = make_actor(spec), make_critic(spec)
+    assert critic.module.encoder.trunk.net[0].in_channels == 2
+    td = fake_td(spec, (3, 2))
+    out = critic(actor(td.exclude("action")))
+    assert out["action"].shape == (3, 2, 1) and out["state_action_value"].shape == (3, 2, 1)
+    # with the position's direct input cut off, a move still changes the value: through the channel
+    encoder = critic.module.encoder
+    x, pos = td["belief_image"][0], td["robot_position"][0]
+    with torch.no_grad():
+        a = encoder.fc(encoder.trunk(torch.cat((x.float() / 255, robot_image(pos, 20.0, 16)), -3)))
+        b = encoder.fc(
+            encoder.trunk(torch.cat((x.float() / 255, robot_image(pos.flip(0), 20.0, 16)), -3))
+        )
+    assert not torch.allclose(a, b)
+    encoder(td["belief_image"], td["robot_position"])[..., 2:].sum().backward()
+    assert encoder.trunk.net[0].weight.grad[:, 1].abs().sum() > 0  # the channel's weights learn

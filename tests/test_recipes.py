@@ -82,6 +82,8 @@ def run(args, cwd, env_extra=None):
             "config_image",
             [*IMAGE, "logger.backends=[wandb,csv]", "logger.episode_figures=true"],
         ),
+        # the robot channel: the update, the checkpoint and the CLI's deployed actor read it
+        ("td3_image.py", "config_image", [*IMAGE, "model.robot_channel=true"]),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )

@@ -101,19 +101,27 @@ def recipe_obs(cfg: DictConfig) -> str:
     return obs
 
 
+# Model fields of one observation only, which a model spec of the other refuses when set.
+_OBS_ONLY = {"belief_stats": "multimodal", "robot_channel": "image"}
+
+
 def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
-    """The config with the multimodal-only ``model.belief_stats`` off for the image actor.
+    """The config with the other observation's own model fields switched off.
 
     One distill config serves both observations, and its model fields of the other observation
-    are ignored; ``belief_stats`` is the one such field a model spec refuses (the image already
-    is the whole belief), so it is switched off here, in a copy, and the run's saved config says
-    so. A resumed run keeps its own config.
+    are ignored; ``belief_stats`` (multimodal: the image already is the whole belief) and
+    ``robot_channel`` (image) are the fields a model spec of the other observation refuses, so
+    they are switched off here, in a copy, and the run's saved config says so. A resumed run
+    keeps its own config.
     """
-    if obs != "image" or cfg.resume or not OmegaConf.select(cfg, "model.belief_stats"):
+    other = [k for k, kind in _OBS_ONLY.items() if kind != obs]
+    if cfg.resume or not any(OmegaConf.select(cfg, f"model.{k}") for k in other):
         return cfg
     cfg = cfg.copy()
     with open_dict(cfg):
-        cfg.model.belief_stats = False
+        for key in other:
+            if key in cfg.model:
+                cfg.model[key] = False
     return cfg
 
 
@@ -273,6 +281,7 @@ _ACTOR_FIELDS = {
         "latent_dim",
         "encoder_hidden",
         "sensor",
+        "robot_channel",
     ),
     "multimodal": ("sensor", "num_targets", "normalize", "bearing_encoding", "belief_stats"),
 }
@@ -285,9 +294,9 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
-    latent, sensor; multimodal: sensor, ``num_targets``, normalization, bearing encoding,
-    ``belief_stats``); an
-    image actor may change ``num_targets``, as its input has the same size for any number.
+    latent, sensor, robot channel; multimodal: sensor, ``num_targets``, normalization,
+    bearing encoding, ``belief_stats``); an image actor may change ``num_targets``, as its
+    input has the same size for any number.
     Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
     """
