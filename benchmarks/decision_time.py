@@ -2,6 +2,7 @@
 
     python benchmarks/decision_time.py                   # every docs/data/learned/*_s0.json
     python benchmarks/decision_time.py --json out.json --steps 3 --repeats 3
+    python benchmarks/decision_time.py --only distill_range_m8 finetune_bc_bearing_m2
 
 The evaluation JSONs of ``learned_rows.sh`` carry each actor's decision time and, in another
 process at another moment of a shared machine, the planners'. Here both decide on the same
@@ -77,6 +78,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    ap.add_argument(
+        "--only", nargs="+", default=None, metavar="EXPERIMENT", help="just these experiments"
+    )
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     rows = []
@@ -84,6 +88,8 @@ def main(argv=None) -> int:
     print("| experiment | m | actor ms | planner | planner ms | planner / actor |")
     print("|---|---|---|---|---|---|")
     for path in sorted(args.data.glob("*_s0.json")):
+        if args.only is not None and path.stem[: -len("_s0")] not in args.only:
+            continue
         text = path.read_text()
         if not text.strip():  # an evaluation still running writes its JSON at the end
             print(f"skipped (empty): {path}", file=sys.stderr)

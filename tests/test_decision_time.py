@@ -28,3 +28,6 @@ def test_decision_time_times_the_actor_and_its_planner(tmp_path, capsys):
     assert row["planner"] == "greedy-local" and row["experiment"] == "cell"
     assert row["actor_ms"] > 0 and row["planner_ms"] > 0
     assert "| cell | 2 |" in capsys.readouterr().out
+    # --only: the named experiments alone (here none of the files' cells)
+    assert dt.main([*args, "--repeats", "1", "--json", str(out), "--only", "other"]) == 0
+    assert json.loads(out.read_text()) == []

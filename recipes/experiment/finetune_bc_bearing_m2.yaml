@@ -5,6 +5,8 @@
 # critic pulls it toward a lower error.
 #   bash benchmarks/learned_rows.sh distill distill_bearing_m2 0     # the actor to start from
 #   bash benchmarks/learned_rows.sh td3_multimodal finetune_bc_bearing_m2 0
+# Seed k of the results table starts from distill seed k (append
+# `-- init_from=runs/learned/distill_bearing_m2_sK/checkpoints/last.pt` to the command).
 init_from: runs/learned/distill_bearing_m2_s0/checkpoints/last.pt
 env:
   reward: error
