@@ -468,18 +468,20 @@ def observation_transforms(
     area_size: float,
     max_steps: int,
     *,
-    image_size=64,
-    image_dtype="float32",
-    antialias: bool = True,
-    normalize: bool = True,
-    bearing_encoding: str = "cossin",
-    belief_stats: bool = False,
-    time_feature: bool = False,
+    image_size,
+    image_dtype,
+    antialias: bool,
+    normalize: bool,
+    bearing_encoding: str,
+    belief_stats: bool,
+    time_feature: bool,
 ) -> list:
     """The transforms that turn the env's beliefs into the policy's observation, in order:
     :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
     ``time_feature``). :func:`make_env` appends them to the env; a deployed actor
-    (:func:`activeloc.checkpoint.load_actor`) applies them to a tensordict of beliefs."""
+    (:func:`activeloc.checkpoint.load_actor`) applies them to a tensordict of beliefs. Every
+    option is required: the defaults are :func:`make_env`'s (a model's own are
+    :meth:`~activeloc.models.ModelSpec.observation_kwargs`)."""
     if obs == "multimodal":
         return [
             MultimodalObservation(

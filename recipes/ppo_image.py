@@ -102,7 +102,7 @@ def train(cfg) -> dict:
             for minibatch in T.ppo.minibatches(data, cfg.optim.minibatch_size):
                 progress["updates"] += 1
                 losses.append(update(minibatch))
-        metrics = {key: torch.stack([d[key] for d in losses]).mean().item() for key in losses[0]}
+        metrics = T.mean_losses(losses)
         book.finish(batch, metrics)
     book.close(collector)
 

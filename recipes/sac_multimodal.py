@@ -20,7 +20,6 @@ critics, targets and ``log_alpha``; ``optim`` the actor's, critics' and temperat
 from __future__ import annotations
 
 import hydra
-import torch
 
 from activeloc import checkpoint as C
 from activeloc import training as T
@@ -99,8 +98,7 @@ def train(cfg) -> dict:
                 losses.append(update(sample))
                 # SACLoss weighted its critic loss by priority_weight and wrote |Q - target|
                 T.update_priorities(buffer, sample, sample["td_error"])
-            for key in losses[0]:
-                metrics[key] = torch.stack([d[key] for d in losses]).mean().item()
+            metrics.update(T.mean_losses(losses))
         book.finish(batch, metrics)
     book.close(collector)
 

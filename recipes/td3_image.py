@@ -20,7 +20,6 @@ is TorchRL's TD3: collect a batch with a noisy actor, store its transitions, run
 from __future__ import annotations
 
 import hydra
-import torch
 
 from activeloc import checkpoint as C
 from activeloc import training as T
@@ -99,8 +98,7 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
                 out = update(sample, update_actor, train_actor)
                 T.update_priorities(buffer, sample, out.pop("td_error"))  # prioritized replay only
                 losses.append(out)
-            for key in sorted({k for d in losses for k in d}):  # the q, actor (and anchor) losses
-                metrics[key] = torch.stack([d[key] for d in losses if key in d]).mean().item()
+            metrics.update(T.mean_losses(losses))  # the q, actor (and anchor) losses
         metrics["train/exploration_std"] = float(exploration[1].sigma * cfg.exploration.std)
         book.finish(batch, metrics)
     book.close(collector)

@@ -237,3 +237,11 @@ def test_make_env_keys_match_the_model_spec():
         assert env.reset()["observation"].shape[-1] == spec.observation_size()
     plain = make_env("multimodal", num_targets=3, grid_size=16)  # the paper's vector: 2 + 4m
     assert plain.reset()["observation"].shape[-1] == 2 + 4 * 3
+
+
+def test_mean_losses_averages_each_key_over_the_updates_that_returned_it():
+    losses = [
+        {"train/q_loss": torch.tensor(1.0)},
+        {"train/q_loss": torch.tensor(3.0), "train/actor_loss": torch.tensor(-2.0)},
+    ]
+    assert T.mean_losses(losses) == {"train/q_loss": 2.0, "train/actor_loss": -2.0}

@@ -26,6 +26,7 @@ __all__ = [
     "make_run_dir",
     "RunLogger",
     "make_logger",
+    "mean_losses",
     "Bookkeeper",
     "finish_run",
     "run_or_exit",
@@ -230,6 +231,13 @@ def _flat(tree: dict, prefix: str = "") -> dict:
         else:
             out[f"{prefix}{key}"] = value
     return out
+
+
+def mean_losses(losses: list[dict]) -> dict[str, float]:
+    """The mean of each key over a batch's update outputs (dicts of scalar tensors); a key only
+    some updates return (e.g. TD3's delayed actor loss) is averaged over those."""
+    keys = dict.fromkeys(k for d in losses for k in d)
+    return {k: torch.stack([d[k] for d in losses if k in d]).mean().item() for k in keys}
 
 
 class Bookkeeper:
