@@ -166,11 +166,11 @@ def _check_env(spec: ModelSpec, env, path) -> None:
             f"{where} was trained with area_size={spec.area_size}, the env has {p.area_size}"
         )
     if spec.obs == "multimodal":
-        if p.num_targets != spec.num_targets:
+        if p.num_targets != spec.num_targets and spec.actor_net != "target_sum":
             raise CheckpointError(
                 f"{where} is a multimodal actor for num_targets={spec.num_targets}; its input "
                 f"size is fixed, so it cannot run with num_targets={p.num_targets} (an image "
-                "actor can)"
+                "actor or a model.actor_net='target_sum' one can)"
             )
         if p.sensor != spec.sensor:
             raise CheckpointError(
@@ -192,7 +192,8 @@ def load_actor(path, env, device=None) -> DeployedActor:
     """The trained actor of a checkpoint (any recipe) as a policy for ``env`` (base or transformed).
 
     The image actor runs for any number of targets and grid size (the image is always resized to
-    the trained S x S); the multimodal actor needs the trained ``num_targets`` and sensor.
+    the trained S x S); the multimodal actor needs the trained sensor, and the trained
+    ``num_targets`` unless its ``actor_net`` is ``"target_sum"`` (which reads m from the vector).
     """
     device = torch.device(device) if device is not None else getattr(env, "device", None)
     state = load_checkpoint(path, map_location=device or "cpu")

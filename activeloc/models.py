@@ -66,12 +66,15 @@ __all__ = [
     "Atan2Heading",
     "wraps_heading",
     "HEADINGS",
+    "ACTOR_NETS",
+    "TargetSumActorNet",
 ]
 
 OBS_KINDS = ("image", "multimodal")
 ENCODERS = ("small_cnn", "resnet34")
 IMAGE_DTYPES = ("uint8", "float32")
 HEADINGS = ("tanh", "atan2")
+ACTOR_NETS = ("mlp", "target_sum")
 
 
 @dataclass(frozen=True)
@@ -102,6 +105,12 @@ class ModelSpec:
     # by the encoder from robot_position), so the convolutions see it beside the beliefs
     robot_channel: bool = False
     max_steps: int = 50  # the env's episode length: scales the time feature
+    # multimodal actor's network: "mlp" (the whole vector into one MLP) or "target_sum" (one MLP
+    # shared by the targets scores heading_bins headings per target, the scores are summed over
+    # the targets, as greedy-local sums their informations: TargetSumActorNet). Files without
+    # the field were all "mlp".
+    actor_net: str = "mlp"
+    heading_bins: int = 36  # target_sum: K candidate headings 2 pi k / K scored per target
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -142,6 +151,16 @@ class ModelSpec:
             fail("max_steps", "an integer >= 1")
         if self.heading not in HEADINGS:
             fail("heading", f"one of {list(HEADINGS)}")
+        if self.actor_net not in ACTOR_NETS:
+            fail("actor_net", f"one of {list(ACTOR_NETS)}")
+        if self.actor_net == "target_sum":
+            if self.obs != "multimodal":
+                fail("actor_net", "'mlp' for obs='image' (target_sum splits the multimodal vector)")
+            if self.heading != "atan2":
+                fail("actor_net", "'mlp' with heading='tanh' (target_sum gives an (x, y) heading)")
+        hb = self.heading_bins
+        if isinstance(hb, bool) or not isinstance(hb, int) or hb < 4:
+            fail("heading_bins", "an integer >= 4")
 
     @property
     def obs_keys(self) -> list[str]:
@@ -372,6 +391,67 @@ class VectorActorNet(nn.Module):
         return self.head(observation)
 
 
+class TargetSumActorNet(nn.Module):
+    """Multimodal actor in greedy-local's form: per-target heading scores, summed over targets.
+
+    Greedy-local moves along the candidate heading with the largest sum over the targets of
+    each target's expected information. This net keeps that structure and learns the terms: one
+    MLP (widths ``spec.hidden``), shared by every target, reads a target's part of the vector
+    (its measurement, estimate and, with ``belief_stats``, belief statistics, plus the estimate
+    and belief mean relative to the robot) next to the robot's position (and the remaining time)
+    and scores ``K = spec.heading_bins`` headings ``theta_k = 2 pi k / K``. The scores are summed
+    over the targets and the output is the softmax-weighted mean of ``(cos theta_k, sin
+    theta_k)``: the (x, y) pair whose atan2 is the heading (:class:`Atan2Heading`), so the
+    heading moves smoothly between bins.
+
+    The sum does not depend on the targets' order, and the number of targets is read from the
+    vector's width, so the same weights run for any ``num_targets``.
+    """
+
+    def __init__(self, spec: ModelSpec):
+        super().__init__()
+        periodic = make_sensor(spec.sensor).periodic
+        self.meas_width = 2 if (periodic and spec.bearing_encoding == "cossin") else 1
+        self.belief_stats = spec.belief_stats
+        self.time_width = int(spec.time_feature)
+        self.per_target = self.meas_width + 2 + (6 if spec.belief_stats else 0)
+        # target features: measurement, estimate, estimate - robot, [stats, mean - robot];
+        # context: robot position, [time]
+        width = self.per_target + 2 + (2 if spec.belief_stats else 0) + 2 + self.time_width
+        self.score = MLP(
+            in_features=width, out_features=spec.heading_bins, num_cells=list(spec.hidden)
+        )
+        angles = 2 * math.pi * torch.arange(spec.heading_bins) / spec.heading_bins
+        self.register_buffer("directions", torch.stack((angles.cos(), angles.sin()), -1))
+
+    def num_targets(self, width: int) -> int:
+        """m from the vector's width D = 2 + per_target m + time (ValueError if it does not fit)."""
+        m, rest = divmod(width - 2 - self.time_width, self.per_target)
+        if m < 1 or rest:
+            raise ValueError(
+                f"observation width {width} is not 2 + {self.per_target} m"
+                f"{' + 1' if self.time_width else ''} for any number of targets m >= 1"
+            )
+        return m
+
+    def forward(self, observation):
+        m = self.num_targets(observation.shape[-1])
+        pos = observation[..., :2]
+        at = 2
+        parts = []
+        for width in (self.meas_width, 2, *((6,) if self.belief_stats else ())):
+            parts.append(observation[..., at : at + width * m].unflatten(-1, (m, width)))
+            at += width * m
+        robot = pos.unsqueeze(-2)  # (*B, 1, 2)
+        parts.insert(2, parts[1] - robot)  # estimate - robot
+        if self.belief_stats:
+            parts.append(parts[-1][..., :2] - robot)  # belief mean - robot
+        context = [pos, observation[..., at:]] if self.time_width else [pos]
+        context = torch.cat(context, -1).unsqueeze(-2).expand(*pos.shape[:-1], m, -1)
+        scores = self.score(torch.cat((*parts, context), -1)).sum(-2)  # (*B, K)
+        return torch.softmax(scores, -1) @ self.directions  # (*B, 2)
+
+
 class VectorCriticNet(nn.Module):
     def __init__(self, spec: ModelSpec):
         super().__init__()
@@ -390,7 +470,12 @@ def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
     (x, y) and the heading is atan2(y, x).
     """
     n_out = 2 if spec.heading == "atan2" else 1
-    net = ImageActorNet(spec, n_out) if spec.obs == "image" else VectorActorNet(spec, n_out)
+    if spec.actor_net == "target_sum":
+        net = TargetSumActorNet(spec)
+    elif spec.obs == "image":
+        net = ImageActorNet(spec, n_out)
+    else:
+        net = VectorActorNet(spec, n_out)
     module = TensorDictModule(net.to(device), in_keys=spec.obs_keys, out_keys=["param"])
     if spec.heading == "atan2":
         head = TensorDictModule(Atan2Heading(), in_keys=["param"], out_keys=["action"])

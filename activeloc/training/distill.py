@@ -283,7 +283,15 @@ _ACTOR_FIELDS = {
         "sensor",
         "robot_channel",
     ),
-    "multimodal": ("sensor", "num_targets", "normalize", "bearing_encoding", "belief_stats"),
+    "multimodal": (
+        "sensor",
+        "num_targets",
+        "normalize",
+        "bearing_encoding",
+        "belief_stats",
+        "actor_net",
+        "heading_bins",
+    ),
 }
 
 
@@ -295,8 +303,8 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
     latent, sensor, robot channel; multimodal: sensor, ``num_targets``, normalization,
-    bearing encoding, ``belief_stats``); an image actor may change ``num_targets``, as its
-    input has the same size for any number.
+    bearing encoding, ``belief_stats``, ``actor_net``, ``heading_bins``); an image actor, and
+    a ``target_sum`` one, may change ``num_targets``, as they run for any number.
     Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
     """
@@ -311,6 +319,8 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     names = ("obs", "hidden", "heading", "heading_scale", "area_size", "time_feature")
     if saved.obs == spec.obs:
         names += _ACTOR_FIELDS[spec.obs]
+        if saved.actor_net == spec.actor_net == "target_sum":  # reads m from the vector
+            names = tuple(n for n in names if n != "num_targets")
     differ = [
         f"{n}: checkpoint {getattr(saved, n)!r}, this run {getattr(spec, n)!r}"
         for n in names
