@@ -34,6 +34,10 @@ model:  # networks (activeloc.models.ModelSpec): the same fields, and so weights
                       # entropy: the uncertainty the expert plans on (16k frames, bearing m = 2:
                       # 0.165 mean with these three defaults, 0.355 with the paper's vector + tanh)
   time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
+  actor_net: mlp  # multimodal: mlp, or target_sum (heading atan2): one MLP shared by the targets
+                  # scores heading_bins headings per target and the scores are summed over the
+                  # targets, as greedy-local sums their informations; runs for any num_targets
+  heading_bins: 36  # target_sum: candidate headings 2 pi k / K scored per target
   normalize: true  # multimodal: positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # multimodal: each bearing as (cos z, sin z); angle: raw radians
   encoder: small_cnn  # image: small_cnn (three stride-2 convs, CPU) or resnet34 (paper, GPU)

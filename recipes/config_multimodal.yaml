@@ -45,6 +45,10 @@ model:  # networks (activeloc.models.ModelSpec)
   bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
   belief_stats: false  # true: + per target the belief's mean, std (x, y), correlation, entropy
   time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
+  actor_net: mlp  # mlp, or target_sum (needs heading atan2): one MLP shared by the targets
+                  # scores heading_bins headings per target, summed over targets (greedy-local's
+                  # form); runs for any number of targets. The critic stays an MLP.
+  heading_bins: 36  # target_sum: candidate headings scored per target
 
 collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)

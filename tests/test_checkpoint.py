@@ -128,6 +128,21 @@ def test_multimodal_actor_refuses_a_different_target_count_or_sensor(tmp_path, t
         load_actor(tmp_path / "a.pt", tiny_env(sensor="range"))
 
 
+def test_a_target_sum_actor_runs_with_other_target_counts(tmp_path):
+    spec = ModelSpec(
+        obs="multimodal", heading="atan2", actor_net="target_sum", belief_stats=True, num_targets=2
+    )
+    state, actor = actor_checkpoint(spec)
+    save_checkpoint(state, tmp_path / "a.pt")
+    kw = dict(grid_size=16, max_steps=4, batch_size=(3,), seed=2, belief_stats=True)
+    tenv = make_env("multimodal", num_targets=5, **kw)
+    expected = actor(tenv.reset())["action"]
+    env = ActiveLocalizationEnv(num_targets=5, grid_size=16, max_steps=4, batch_size=(3,), seed=2)
+    policy = load_actor(tmp_path / "a.pt", env)
+    torch.testing.assert_close(policy(env.reset())["action"], expected)
+    assert run_episodes(env, policy).errors.shape == (3, 5, 5)
+
+
 def test_weights_that_do_not_fit_the_spec_are_refused(tmp_path, tiny_env):
     state, _ = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
     state["model"] = ModelSpec(obs="multimodal", num_targets=2, hidden=(32, 32)).to_dict()

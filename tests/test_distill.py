@@ -242,6 +242,32 @@ def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
         D.init_actor_from(make_actor(other), other, out["checkpoint"])
 
 
+@pytest.mark.slow
+def test_a_target_sum_actor_distills_and_evaluates_at_other_target_counts(tmp_path):
+    """The target-sum actor trains through the recipe, and its checkpoint scores with the CLI
+    at m = 2 (as trained) and m = 4; a TD3 run may fine-tune it at another m too."""
+    out = recipe("distill").train(
+        config([f"run_dir={tmp_path}", "eval.final_episodes=0", "model.actor_net=target_sum"])
+    )
+    state = load_checkpoint(out["checkpoint"])
+    assert state["model"]["actor_net"] == "target_sum"
+    cli = "-m activeloc.evaluate --policy checkpoint --grid-size 16 --max-steps 10 --episodes 2"
+    for m in (2, 4):
+        ev = run([*cli.split(), "--num-targets", str(m), "--json", "--checkpoint",
+                  str(out["checkpoint"])], tmp_path, HERE)  # fmt: skip
+        assert ev.returncode == 0, ev.stderr[-3000:]
+        assert math.isfinite(json.loads(ev.stdout)["final_error_mean"])
+    spec = T.make_model_spec(
+        _td3_config(["model.belief_stats=true", "model.actor_net=target_sum", "env.num_targets=3"])
+    )
+    fresh = make_actor(spec)
+    D.init_actor_from(fresh, spec, out["checkpoint"])  # m = 3 accepted: the weights fit any m
+    torch.testing.assert_close(fresh.state_dict(), state["actor"])
+    mlp = T.make_model_spec(_td3_config(["model.belief_stats=true"]))
+    with pytest.raises(CheckpointError, match="actor_net: checkpoint 'target_sum'"):
+        D.init_actor_from(make_actor(mlp), mlp, out["checkpoint"])
+
+
 def _td3_config(overrides):
     from test_recipes import config as recipe_config
 

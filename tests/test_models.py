@@ -9,7 +9,15 @@ import torch
 from tensordict import TensorDict
 from torchrl.objectives import TD3Loss
 
-from activeloc.models import ModelSpec, heading_spec, make_actor, make_critic, robot_image
+from activeloc.models import (
+    ModelSpec,
+    TargetSumActorNet,
+    heading_spec,
+    make_actor,
+    make_critic,
+    make_sac_actor,
+    robot_image,
+)
 from activeloc.transforms import BeliefImage
 
 F32_PI = float(torch.tensor(math.pi, dtype=torch.float32))
@@ -147,6 +155,10 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
         ({"image_dtype": "float16"}, "model.image_dtype"),
         ({"obs": "multimodal", "robot_channel": True}, "model.robot_channel"),
         ({"robot_channel": 1}, "model.robot_channel"),
+        ({"actor_net": "gnn"}, "model.actor_net"),
+        ({"actor_net": "target_sum", "heading": "atan2"}, "model.actor_net"),  # image
+        ({"obs": "multimodal", "actor_net": "target_sum"}, "model.actor_net"),  # tanh heading
+        ({"heading_bins": 2}, "model.heading_bins"),
     ],
 )
 def test_model_spec_rejects_bad_values_naming_the_field(kwargs, field):
@@ -198,3 +210,74 @@ def test_robot_channel_feeds_the_position_to_the_convolutions():
     assert not torch.allclose(a, b)
     encoder(td["belief_image"], td["robot_position"])[..., 2:].sum().backward()
     assert encoder.trunk.net[0].weight.grad[:, 1].abs().sum() > 0  # the channel's weights learn
+
+
+def _target_sum_spec(**kw) -> ModelSpec:
+    base = dict(obs="multimodal", heading="atan2", actor_net="target_sum", num_targets=3)
+    return ModelSpec(**{**base, "belief_stats": True, "time_feature": True, **kw})
+
+
+def _targets_of(x: torch.Tensor, m: int, widths) -> list[list[torch.Tensor]]:
+    """Per target, its pieces of the vector [pos, block_1 (m x w_1), block_2, ..., time]."""
+    at, blocks = 2, []
+    for w in widths:
+        blocks.append(x[..., at : at + w * m].unflatten(-1, (m, w)))
+        at += w * m
+    return [[b[..., i, :] for b in blocks] for i in range(m)]
+
+
+@pytest.mark.parametrize("kw, widths", [({}, (2, 2, 6)), ({"sensor": "range"}, (1, 2, 6))])
+def test_target_sum_actor_is_a_sum_of_per_target_heading_scores(kw, widths):
+    """The actor equals its definition written target by target: one shared MLP scores the K
+    headings from (measurement, estimate, estimate - robot, stats, mean - robot, robot, time),
+    the scores add up over targets, and the heading is the softmax-weighted mean direction."""
+    spec = _target_sum_spec(**kw)
+    torch.manual_seed(0)
+    actor = make_actor(spec)
+    net = actor[0].module
+    assert isinstance(net, TargetSumActorNet)
+    m, x = 3, torch.randn(5, spec.observation_size())
+    pos, time_left = x[:, :2], x[:, -1:]
+    total = torch.zeros(5, spec.heading_bins)
+    for meas, est, stats in _targets_of(x, m, widths):
+        feats = (meas, est, est - pos, stats, stats[:, :2] - pos, pos, time_left)
+        total = total + net.score(torch.cat(feats, -1))
+    k = torch.arange(spec.heading_bins) * 2 * math.pi / spec.heading_bins
+    w = torch.softmax(total, -1)
+    expected = torch.atan2((w * k.sin()).sum(-1), (w * k.cos()).sum(-1)).unsqueeze(-1)
+    got = actor(TensorDict(observation=x, batch_size=[5]))["action"]
+    torch.testing.assert_close(got, expected)
+
+
+def test_target_sum_actor_ignores_the_targets_order_and_runs_for_any_number():
+    spec = _target_sum_spec()
+    torch.manual_seed(1)
+    actor = make_actor(spec)
+    m, x = 3, torch.randn(4, spec.observation_size())
+    order = [2, 0, 1]
+    at, parts = 2, [x[:, :2]]
+    for w in (2, 2, 6):  # permute the targets inside every per-target block
+        parts.append(x[:, at : at + w * m].unflatten(-1, (m, w))[:, order].flatten(-2))
+        at += w * m
+    shuffled = torch.cat([*parts, x[:, at:]], -1)
+    a = actor(TensorDict(observation=x, batch_size=[4]))["action"]
+    b = actor(TensorDict(observation=shuffled, batch_size=[4]))["action"]
+    torch.testing.assert_close(a, b)
+    for other in (1, 8):  # the same weights read m from the vector's width
+        width = _target_sum_spec(num_targets=other).observation_size()
+        td = TensorDict(observation=torch.randn(2, 3, width), batch_size=[2, 3])
+        assert actor(td)["action"].shape == (2, 3, 1)
+    with pytest.raises(ValueError, match="observation width 14"):
+        actor(TensorDict(observation=torch.randn(2, 14), batch_size=[2]))
+
+
+def test_target_sum_actor_learns_with_a_td3_critic_and_refuses_a_tanh_normal_head():
+    spec = _target_sum_spec()
+    actor, critic = make_actor(spec), make_critic(spec)
+    td = fake_td(spec, (6,))
+    value = critic(actor(td.exclude("action")))["state_action_value"]
+    (-value.mean()).backward()  # TD3's actor loss reaches every weight of the scorer
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.parameters())
+    assert (td["action"].abs() <= F32_PI).all()
+    with pytest.raises(ValueError, match="model.heading must be 'tanh'"):
+        make_sac_actor(spec)
