@@ -391,6 +391,14 @@ def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
         vector = compose(config_name="config_distill", overrides=["model.robot_channel=true"])
         T.validate_config(D.for_obs(vector, "multimodal"), "multimodal", "distill")
         assert D.for_obs(image, "image").model.belief_stats is False
+        # the target-sum actor splits the vector: an image run of the same config gets the MLP
+        image_sum = compose(
+            config_name="config_distill",
+            overrides=["model.obs=image", "model.actor_net=target_sum"],
+        )
+        assert D.for_obs(image_sum, "image").model.actor_net == "mlp"
+        T.validate_config(D.for_obs(image_sum, "image"), "image", "distill")
+        assert D.for_obs(image_sum, "multimodal").model.actor_net == "target_sum"
     bad = run(
         [str(RECIPES / "distill.py"), "model.obs=video", f"run_dir={tmp_path}"], tmp_path, HERE
     )

@@ -101,27 +101,34 @@ def recipe_obs(cfg: DictConfig) -> str:
     return obs
 
 
-# Model fields of one observation only, which a model spec of the other refuses when set.
-_OBS_ONLY = {"belief_stats": "multimodal", "robot_channel": "image"}
+# Model fields of one observation only, which a model spec of the other refuses when set:
+# field -> (its observation, the value the other observation needs).
+_OBS_ONLY = {
+    "belief_stats": ("multimodal", False),
+    "actor_net": ("multimodal", "mlp"),
+    "robot_channel": ("image", False),
+}
 
 
 def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
     """The config with the other observation's own model fields switched off.
 
     One distill config serves both observations, and its model fields of the other observation
-    are ignored; ``belief_stats`` (multimodal: the image already is the whole belief) and
-    ``robot_channel`` (image) are the fields a model spec of the other observation refuses, so
-    they are switched off here, in a copy, and the run's saved config says so. A resumed run
-    keeps its own config.
+    are ignored; ``belief_stats`` and ``actor_net`` (multimodal: the image already is the whole
+    belief, and the target-sum actor splits the vector) and ``robot_channel`` (image) are the
+    fields a model spec of the other observation refuses, so they are reset here (to false, or
+    ``"mlp"``), in a copy, and the run's saved config says so. A resumed run keeps its own
+    config.
     """
-    other = [k for k, kind in _OBS_ONLY.items() if kind != obs]
-    if cfg.resume or not any(OmegaConf.select(cfg, f"model.{k}") for k in other):
+    other = {k: off for k, (kind, off) in _OBS_ONLY.items() if kind != obs}
+    if cfg.resume or all(OmegaConf.select(cfg, f"model.{k}", default=off) == off
+                         for k, off in other.items()):  # fmt: skip
         return cfg
     cfg = cfg.copy()
     with open_dict(cfg):
-        for key in other:
+        for key, off in other.items():
             if key in cfg.model:
-                cfg.model[key] = False
+                cfg.model[key] = off
     return cfg
 
 
