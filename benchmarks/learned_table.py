@@ -6,10 +6,11 @@
 Each ``EXPERIMENT_sSEED.json`` is one ``python -m activeloc.evaluate --compare ... --json``
 output: the trained actor (policy ``checkpoint``) and, for seed 0, the planners on the same 100
 episodes (planners scored on the same problem in any file serve every experiment there). One row
-per experiment and number of targets: the actor's mean / median / p95 (mean
-and spread over seeds when there are several), the planners' means, the actor's mean over the
-reference planner's (``lookahead`` on moving bearing targets, else ``greedy-local``) and the
-reference's decision time over the actor's. Reads files only; nothing is run.
+per experiment and number of targets: the actor's mean / median / p95 (mean and spread over
+seeds when there are several), the planners' means (fisher-estimate where it was scored), the
+actor's mean over the reference planner's (``lookahead`` on moving bearing targets, else
+``greedy-local``) and the reference's decision time over the actor's. Reads files
+only; nothing is run.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from pathlib import Path
 
 from activeloc.evaluate import reference_planner as reference  # the cell's bar
 
-PLANNERS = ("random", "offline-fisher", "greedy-local", "lookahead")
+PLANNERS = ("random", "offline-fisher", "fisher-estimate", "greedy-local", "lookahead")
 
 
 def problem(config: dict) -> tuple:
@@ -73,9 +74,9 @@ def _mean(planners: dict, name: str) -> str:
 def table(cells: dict) -> str:
     head = (
         "| experiment | m | seeds | actor mean | median | p95 | random | greedy-local | lookahead"
-        " | actor / reference | reference ms / actor ms |"
+        " | fisher-estimate | actor / reference | reference ms / actor ms |"
     )
-    lines = [head, "|" + "---|" * 11]
+    lines = [head, "|" + "---|" * 12]
     for (exp, m), cell in sorted(cells.items()):
         runs = [cell["seeds"][s] for s in sorted(cell["seeds"])]
         if not runs:
@@ -95,7 +96,7 @@ def table(cells: dict) -> str:
             f"| {_spread([r['final_error_median'] for r in runs])} "
             f"| {_spread([r['final_error_p95'] for r in runs])} "
             f"| {_mean(planners, 'random')} | {_mean(planners, 'greedy-local')} "
-            f"| {_mean(planners, 'lookahead')} "
+            f"| {_mean(planners, 'lookahead')} | {_mean(planners, 'fisher-estimate')} "
             f"| {ratio} | {speed} |"
         )
     return "\n".join(lines) + "\n"

@@ -36,6 +36,7 @@ def test_rows_average_the_seeds_and_compare_with_the_cell_reference(tmp_path):
         _result("checkpoint", 0.9, 5.0, motion="brownian"),
         _result("greedy-local", 1.2, 400.0, motion="brownian"),
         _result("lookahead", 1.0, 500.0, motion="brownian"),
+        _result("fisher-estimate", 0.8, 1.0, motion="brownian"),
     ]
     (tmp_path / "distill_brownian_bearing_m2_s0.json").write_text(json.dumps(moving))
     (tmp_path / "notes.json").write_text("[]")  # not EXPERIMENT_sSEED: ignored
@@ -47,10 +48,12 @@ def test_rows_average_the_seeds_and_compare_with_the_cell_reference(tmp_path):
     rows = {line.split(" | ")[0][2:]: line for line in text.splitlines()[2:]}
     static = rows["distill_bearing_m2"].split(" | ")
     assert static[2] == "2" and static[3].startswith("0.300 ± 0.141")
-    assert static[9] == "3.00 (greedy-local)" and static[10] == "50x |"  # 1000 ms / mean 20 ms
-    assert rows["finetune_bearing_m2"].split(" | ")[9] == "0.50 (greedy-local)"
+    assert static[9] == "—"  # fisher-estimate not scored on this problem
+    assert static[10] == "3.00 (greedy-local)" and static[11] == "50x |"  # 1000 ms / mean 20 ms
+    assert rows["finetune_bearing_m2"].split(" | ")[10] == "0.50 (greedy-local)"
     brownian = rows["distill_brownian_bearing_m2"].split(" | ")
-    assert brownian[9] == "0.90 (lookahead)"  # moving bearing targets: held against lookahead
+    assert brownian[9] == "0.800"  # its column, not the reference
+    assert brownian[10] == "0.90 (lookahead)"  # moving bearing targets: held against lookahead
     assert lt.main(["--data", str(tmp_path)]) == 0
 
 
