@@ -11,6 +11,8 @@
 # (eval.final_episodes=0): the CLI's is the same harness, and the planners run once per cell.
 # The experiment's env fields (sensor, m, grid, motion) are read back from the checkpoint;
 # NUM_TARGETS=2,6,12 evaluates an image actor at other numbers of targets (Table III).
+# CHECKPOINT=best scores <run>/checkpoints/best.pt (a run with checkpoint.keep_best=true) into
+# EXPERIMENT_best_sSEED.{json,log}; with SKIP_TRAIN=1, of a run already trained.
 set -euo pipefail
 recipe=$1 exp=$2 seed=$3 compare=${4:-checkpoint}
 shift $(( $# < 4 ? $# : 4 ))
@@ -22,7 +24,8 @@ if [[ -z ${SKIP_TRAIN:-} ]]; then  # SKIP_TRAIN=1: only evaluate an existing run
     python "recipes/$recipe.py" "+experiment=$exp" "seed=$seed" "run_dir=$run" \
         eval.final_episodes=0 logger.progress_bar=false "$@"
 fi
-ckpt=$run/checkpoints/last.pt
+ckpt=$run/checkpoints/${CHECKPOINT:-last}.pt
+name=${exp}${CHECKPOINT:+_$CHECKPOINT}_s${seed}
 read -r sensor m grid steps motion extra < <(python - "$ckpt" <<'PY'
 import json, sys
 from activeloc.checkpoint import load_checkpoint
@@ -33,5 +36,5 @@ PY
 )
 python -m activeloc.evaluate --compare "$compare" --checkpoint "$ckpt" --sensor "$sensor" \
     --num-targets "${NUM_TARGETS:-$m}" --grid-size "$grid" --max-steps "$steps" --target-motion "$motion" $extra \
-    --episodes 100 --seed 0 --threads 1 --json >"$out/${exp}_s${seed}.json" 2>"$out/${exp}_s${seed}.log"
-cat "$out/${exp}_s${seed}.log"
+    --episodes 100 --seed 0 --threads 1 --json >"$out/$name.json" 2>"$out/$name.log"
+cat "$out/$name.log"

@@ -77,6 +77,8 @@ eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
 
 checkpoint:
   every_frames: 1_600  # write <run>/checkpoints/last.pt (atomically, with the dataset) every this many frames
+  keep_best: false  # true: also write <run>/checkpoints/best.pt at every periodic evaluation
+                   # that is the best so far (its episodes are not the final evaluation's)
 
 logger:
   backends: [wandb, csv]  # any of wandb, csv

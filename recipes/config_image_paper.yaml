@@ -52,3 +52,5 @@ eval:
 
 checkpoint:
   every_frames: 25_000
+  keep_best: false  # true: also write <run>/checkpoints/best.pt at every periodic evaluation
+                   # that is the best so far (its episodes are not the final evaluation's)

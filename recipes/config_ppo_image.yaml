@@ -80,6 +80,8 @@ eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
 
 checkpoint:
   every_frames: 8_000  # write <run>/checkpoints/last.pt (atomically) every this many frames
+  keep_best: false  # true: also write <run>/checkpoints/best.pt at every periodic evaluation
+                   # that is the best so far (its episodes are not the final evaluation's)
 
 logger:
   backends: [wandb, csv]  # any of wandb, csv, tensorboard, mlflow (the last two: pip extras)

@@ -62,12 +62,12 @@ def train(cfg) -> dict:
     evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)
     ckpt_path = run_dir / "checkpoints" / "last.pt"
 
-    def checkpoint():
+    def checkpoint(name="last.pt"):
         state = C.training_state(
             cfg, spec, actor, loss, optim, env, progress, logger, algorithm=ALGO
         )
         state["dataset"] = D.dataset_state(dataset)
-        C.save_checkpoint(state, ckpt_path)
+        C.save_checkpoint(state, ckpt_path.with_name(name))
 
     # ---- the supervised update on a uniform sample of every pair labelled so far
     def update(sample) -> dict:

@@ -55,12 +55,12 @@ def train(cfg) -> dict:
     ckpt_path = run_dir / "checkpoints" / "last.pt"
     log_prob_key = loss.tensor_keys.sample_log_prob  # "action_log_prob", written by the actor
 
-    def checkpoint():
+    def checkpoint(name="last.pt"):
         deployed = export_deterministic_actor(spec, actor)
         state = C.training_state(
             cfg, spec, deployed, loss, optim, env, progress, logger, algorithm=ALGO
         )
-        C.save_checkpoint(state, ckpt_path)
+        C.save_checkpoint(state, ckpt_path.with_name(name))
 
     # ---- the PPO update on one minibatch: clipped objective + entropy bonus and value loss.
     # The actor and the value net share no parameter, so one backward serves both; each

@@ -51,12 +51,12 @@ def train(cfg) -> dict:
     evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)  # deterministic outside collection
     ckpt_path = run_dir / "checkpoints" / "last.pt"
 
-    def checkpoint():
+    def checkpoint(name="last.pt"):
         deployed = export_deterministic_actor(spec, actor)
         state = C.training_state(
             cfg, spec, deployed, loss, optim, env, progress, logger, algorithm=ALGO
         )
-        C.save_checkpoint(state, ckpt_path)
+        C.save_checkpoint(state, ckpt_path.with_name(name))
 
     # ---- the SAC update: actor, twin critics and temperature from one sample, then the targets.
     # The three losses touch disjoint parameters (the actor loss reads detached critics), so one

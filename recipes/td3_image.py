@@ -59,7 +59,7 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)
     ckpt_path = run_dir / "checkpoints" / "last.pt"
 
-    def checkpoint():
+    def checkpoint(name="last.pt"):
         state = C.training_state(
             cfg,
             spec,
@@ -73,7 +73,7 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
             exploration=exploration,
             anchor=anchor,
         )
-        C.save_checkpoint(state, ckpt_path)
+        C.save_checkpoint(state, ckpt_path.with_name(name))
 
     # ---- the TD3 update: a critic step, and every policy_update_delay an actor + target step,
     # on the loss's own parameters without its tensordict plumbing (T.td3.TD3Update; same

@@ -16,7 +16,9 @@ from hydra import compose, initialize_config_dir
 from activeloc import checkpoint as C
 from activeloc import training as T
 from activeloc.checkpoint import load_checkpoint
+from activeloc.evaluate import evaluate
 from activeloc.models import make_actor, make_critic
+from activeloc.training.evaluation import TRAIN_EVAL_SEED_OFFSET, eval_config
 from activeloc.transforms import make_env
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -181,6 +183,25 @@ def test_resume_restores_identical_state_and_continues_to_the_new_total(tmp_path
     assert steps == [80, 160, 240, 320]
 
 
+def test_keep_best_writes_the_best_periodic_evaluation_and_scores_it(tmp_path):
+    train = recipe("td3_multimodal").train
+    out = train(config("config_multimodal", [f"run_dir={tmp_path}", "checkpoint.keep_best=true"]))
+    best, last = tmp_path / "checkpoints" / "best.pt", tmp_path / "checkpoints" / "last.pt"
+    assert out["checkpoint"] == str(best) and last.exists()
+    evals = load_checkpoint(last)["history"]["eval/final_error_mean"]  # (frames, error) pairs
+    frames, error = min(evals, key=lambda fe: fe[1])
+    saved = load_checkpoint(best)
+    assert saved["progress"]["best_eval_error"] == pytest.approx(error)
+    assert saved["progress"]["best_eval_frames"] == frames == saved["progress"]["frames"]
+    # best.pt holds the actor of that moment: it scores that error on the same episodes again
+    cfg = config("config_multimodal", [f"run_dir={tmp_path}"])
+    seed = cfg.eval.seed + TRAIN_EVAL_SEED_OFFSET  # the periodic evaluation's episodes
+    again = evaluate(eval_config(cfg, cfg.eval.episodes, seed, "cpu", "checkpoint", str(best)))
+    assert again["final_error_mean"] == pytest.approx(error, rel=1e-5)
+    # the final evaluation scored best.pt
+    assert json.loads((tmp_path / "results.json").read_text())["td3"]["final_error_mean"] > 0
+
+
 def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
     bad = tmp_path / "last.pt"
     bad.write_bytes(b"not a checkpoint")
@@ -205,6 +226,7 @@ def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
         ("logger.wandb_mode=cloud", "logger.wandb_mode must be one of"),
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
         ("model.obs=multimodal", "model.obs must be 'image' for this recipe"),
+        ("checkpoint.keep_best=1", "checkpoint.keep_best must be true or false, got 1"),
     ],
 )
 def test_config_rejects_bad_values_with_the_field_name(override, message):

@@ -125,6 +125,9 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         if name not in PLANNERS:
             raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
     check(cfg, "checkpoint.every_frames", int, 1)
+    keep_best = OmegaConf.select(cfg, "checkpoint.keep_best", default=False)
+    if not isinstance(keep_best, bool):
+        raise ConfigError(f"checkpoint.keep_best must be true or false, got {keep_best!r}")
     _validate_logger(cfg)
 
 

@@ -5,6 +5,7 @@ its end (curves, final evaluation, the command line's error guard).
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -245,8 +246,12 @@ class Bookkeeper:
 
     :meth:`start` counts the batch's frames into ``progress``; :meth:`finish` adds the episode
     metrics and frames/s to the algorithm's ``metrics``, evaluates every ``eval.every_frames``
-    (and at the end), logs, calls ``save`` every ``checkpoint.every_frames``, and moves the
+    (and at the end), logs, calls ``save()`` every ``checkpoint.every_frames``, and moves the
     progress bar, whose postfix shows the metrics named in ``show`` (metric -> short label).
+    With ``checkpoint.keep_best`` it also calls ``save("best.pt")`` after every periodic
+    evaluation whose mean error is the lowest so far (kept in ``progress["best_eval_error"]``
+    and ``progress["best_eval_frames"]``, so a resumed run compares against the same record).
+    ``save(name)`` writes ``<run>/checkpoints/<name>``.
     """
 
     def __init__(
@@ -289,10 +294,14 @@ class Bookkeeper:
         metrics["train/fps"] = frames / (now - self.tic)
         self.tic = now
         last = now_frames >= self.cfg.collector.total_frames
+        best = False
         if crossed(self.cfg.eval.every_frames, self.before, now_frames) or last:
             metrics.update(self.evaluator(now_frames, self.logger))
+            best = self._record(metrics["eval/final_error_mean"], now_frames)
             self.tic = time.perf_counter()  # frames/s measures training, not evaluation
         self.logger.log(metrics, now_frames)
+        if best:
+            self.save("best.pt")
         if crossed(self.cfg.checkpoint.every_frames, self.before, now_frames):
             self.save()
         for key, short in self.show.items():
@@ -300,6 +309,16 @@ class Bookkeeper:
                 self.shown[short] = f"{metrics[key]:.3f}"
         self.bar.set_postfix(self.shown, refresh=False)
         self.bar.update(frames)
+
+    def _record(self, error: float, frames: int) -> bool:
+        """Whether ``error`` is the best periodic evaluation so far (and a best.pt is due)."""
+        if not self.cfg.checkpoint.get("keep_best", False):
+            return False
+        if error >= self.progress.get("best_eval_error", math.inf):
+            return False
+        self.progress["best_eval_error"] = float(error)
+        self.progress["best_eval_frames"] = int(frames)
+        return True
 
     def close(self, collector=None) -> None:
         """The loop's end: close the progress bar and shut ``collector`` down (None: a resumed
@@ -310,10 +329,21 @@ class Bookkeeper:
 
 
 def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, label="td3") -> dict:
-    """A recipe's ending, after its final checkpoint: curves, final evaluation, summary."""
+    """A recipe's ending, after its final checkpoint: curves, final evaluation, summary.
+
+    With ``checkpoint.keep_best`` the run's policy is ``best.pt`` (the best periodic
+    evaluation): it gets the final evaluation and is the returned ``checkpoint``; ``last.pt``
+    stays the state a resumed run continues from."""
     from activeloc.training.evaluation import final_evaluation, plot_history
 
     plot_history(logger.history, run_dir / "plots" / "training_curves.png")
+    best = ckpt_path.with_name("best.pt")
+    if cfg.checkpoint.get("keep_best", False) and best.exists():
+        print(
+            f"keep_best: {best} (periodic evaluation {progress['best_eval_error']:.3f} at "
+            f"{progress['best_eval_frames']} frames)"
+        )
+        ckpt_path = best
     results = {}
     if cfg.eval.final_episodes > 0:
         results = final_evaluation(cfg, ckpt_path, device, run_dir, label=label)
