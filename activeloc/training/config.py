@@ -45,6 +45,14 @@ class ConfigError(ValueError):
     """A config value outside its allowed range; the message names the field."""
 
 
+def check_bool(cfg, key: str, default=False) -> bool:
+    """Return ``cfg.<key>`` (``default`` if absent) if it is true or false."""
+    value = OmegaConf.select(cfg, key, default=default)
+    if not isinstance(value, bool):
+        raise ConfigError(f"{key} must be true or false, got {value!r}")
+    return value
+
+
 def check(
     cfg, key: str, kind=float, low=None, high=None, low_open=False, choices=None, default=None
 ):
@@ -92,9 +100,7 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     check(cfg, "seed", int, 0)
     if cfg.num_threads is not None:
         check(cfg, "num_threads", int, 1)
-    compile_ = OmegaConf.select(cfg, "env.compile", default=False)
-    if not isinstance(compile_, bool):
-        raise ConfigError(f"env.compile must be true or false, got {compile_!r}")
+    check_bool(cfg, "env.compile")
     try:
         EnvParams(**problem_kwargs(cfg))
     except (TypeError, ValueError) as err:
@@ -125,9 +131,7 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         if name not in PLANNERS:
             raise ConfigError(f"eval.baselines entries must be in {sorted(PLANNERS)}, got {name!r}")
     check(cfg, "checkpoint.every_frames", int, 1)
-    keep_best = OmegaConf.select(cfg, "checkpoint.keep_best", default=False)
-    if not isinstance(keep_best, bool):
-        raise ConfigError(f"checkpoint.keep_best must be true or false, got {keep_best!r}")
+    check_bool(cfg, "checkpoint.keep_best")
     _validate_logger(cfg)
 
 
@@ -189,10 +193,7 @@ def validate_off_policy(cfg) -> None:
         raise ConfigError(f"replay_buffer.size ({size}) must be >= optim.batch_size ({batch})")
     check(cfg, "optim.learning_starts", int, 0)
     check(cfg, "replay_buffer.n_steps", int, 1, default=REPLAY_DEFAULTS["n_steps"])
-    prioritized = OmegaConf.select(cfg, "replay_buffer.prioritized", default=False)
-    if not isinstance(prioritized, bool):
-        raise ConfigError(f"replay_buffer.prioritized must be true or false, got {prioritized!r}")
-    if prioritized:
+    if check_bool(cfg, "replay_buffer.prioritized"):
         check(cfg, "replay_buffer.alpha", float, 0, default=REPLAY_DEFAULTS["alpha"])
         check(cfg, "replay_buffer.beta", float, 0, 1, default=REPLAY_DEFAULTS["beta"])
     for key in ("optim.lr_actor", "optim.lr_critic", "optim.utd_ratio"):

@@ -20,7 +20,7 @@ from torchrl.objectives import SoftUpdate, TD3Loss
 from activeloc.checkpoint import CheckpointError
 from activeloc.models import ModelSpec, WrapHeading, tanh_spec, wraps_heading
 from activeloc.sensors import wrap_angle
-from activeloc.training.config import ConfigError, check, validate_off_policy
+from activeloc.training.config import ConfigError, check, check_bool, validate_off_policy
 from activeloc.training.distill import heading_loss
 
 __all__ = [
@@ -46,9 +46,7 @@ def validate(cfg: DictConfig) -> None:
     check(cfg, "exploration.final_scale", float, 0, 1)
     check(cfg, "exploration.annealing_frames", int, 1)
     for key in ("optim.compile", "optim.fused"):
-        value = OmegaConf.select(cfg, key, default=False)
-        if not isinstance(value, bool):
-            raise ConfigError(f"{key} must be true or false, got {value!r}")
+        check_bool(cfg, key)
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
     check(cfg, "optim.bc_coef", float, 0, default=0.0)
     init_from = OmegaConf.select(cfg, "init_from", default=None)
