@@ -166,7 +166,7 @@ def _check_env(spec: ModelSpec, env, path) -> None:
             f"{where} was trained with area_size={spec.area_size}, the env has {p.area_size}"
         )
     if spec.obs == "multimodal":
-        if p.num_targets != spec.num_targets and spec.actor_net != "target_sum":
+        if p.num_targets != spec.num_targets and not spec.any_num_targets:
             raise CheckpointError(
                 f"{where} is a multimodal actor for num_targets={spec.num_targets}; its input "
                 f"size is fixed, so it cannot run with num_targets={p.num_targets} (an image "

@@ -182,16 +182,26 @@ class ModelSpec:
             time_feature=self.time_feature,
         )
 
-    def observation_size(self) -> int:
-        """Width D of the multimodal vector: 2 + 3m, or 2 + 4m with (cos, sin) bearings, plus
-        6m with ``belief_stats`` and 1 with ``time_feature``
+    @property
+    def any_num_targets(self) -> bool:
+        """Whether the actor runs for any ``num_targets``: the image actor (its input has one
+        size for any m) and the target-sum one (it reads m from the vector's width)."""
+        return self.obs == "image" or self.actor_net == "target_sum"
+
+    def target_blocks(self) -> tuple[int, ...]:
+        """Widths of the multimodal vector's per-target blocks, in order, each block holding
+        every target's values one target after another: measurement (2 with (cos, sin)
+        bearings, else 1), estimate (2), and with ``belief_stats`` the 6 statistics
         (:class:`~activeloc.transforms.MultimodalObservation`)."""
         # A periodic measurement (an angle) is fed as (cos, sin) with the cossin encoding.
         periodic = make_sensor(self.sensor).periodic
-        per_target = 4 if (periodic and self.bearing_encoding == "cossin") else 3
-        if self.belief_stats:
-            per_target += 6
-        return 2 + per_target * self.num_targets + int(self.time_feature)
+        meas = 2 if (periodic and self.bearing_encoding == "cossin") else 1
+        return (meas, 2, 6) if self.belief_stats else (meas, 2)
+
+    def observation_size(self) -> int:
+        """Width D of the multimodal vector: the robot position (2), the per-target blocks
+        (:meth:`target_blocks`, m values each) and 1 with ``time_feature``."""
+        return 2 + sum(self.target_blocks()) * self.num_targets + int(self.time_feature)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -410,11 +420,10 @@ class TargetSumActorNet(nn.Module):
 
     def __init__(self, spec: ModelSpec):
         super().__init__()
-        periodic = make_sensor(spec.sensor).periodic
-        self.meas_width = 2 if (periodic and spec.bearing_encoding == "cossin") else 1
+        self.blocks = spec.target_blocks()  # measurement, estimate, [stats]
         self.belief_stats = spec.belief_stats
         self.time_width = int(spec.time_feature)
-        self.per_target = self.meas_width + 2 + (6 if spec.belief_stats else 0)
+        self.per_target = sum(self.blocks)
         # target features: measurement, estimate, estimate - robot, [stats, mean - robot];
         # context: robot position, [time]
         width = self.per_target + 2 + (2 if spec.belief_stats else 0) + 2 + self.time_width
@@ -439,7 +448,7 @@ class TargetSumActorNet(nn.Module):
         pos = observation[..., :2]
         at = 2
         parts = []
-        for width in (self.meas_width, 2, *((6,) if self.belief_stats else ())):
+        for width in self.blocks:
             parts.append(observation[..., at : at + width * m].unflatten(-1, (m, width)))
             at += width * m
         robot = pos.unsqueeze(-2)  # (*B, 1, 2)

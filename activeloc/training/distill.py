@@ -292,7 +292,6 @@ _ACTOR_FIELDS = {
     ),
     "multimodal": (
         "sensor",
-        "num_targets",
         "normalize",
         "bearing_encoding",
         "belief_stats",
@@ -326,8 +325,8 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     names = ("obs", "hidden", "heading", "heading_scale", "area_size", "time_feature")
     if saved.obs == spec.obs:
         names += _ACTOR_FIELDS[spec.obs]
-        if saved.actor_net == spec.actor_net == "target_sum":  # reads m from the vector
-            names = tuple(n for n in names if n != "num_targets")
+        if not (saved.any_num_targets and spec.any_num_targets):
+            names += ("num_targets",)
     differ = [
         f"{n}: checkpoint {getattr(saved, n)!r}, this run {getattr(spec, n)!r}"
         for n in names
