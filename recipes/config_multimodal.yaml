@@ -81,6 +81,7 @@ optim:
   policy_update_delay: 2  # TD3's delayed actor and target updates (every 2 critic steps)
   actor_frozen_frames: 0  # the actor keeps its weights (critic and targets train) until this many frames: a warm-up for init_from
   bc_coef: 0.0  # > 0 (with init_from): TD3+BC-style pull of the actor's headings toward the init_from actor's (0.8 ~ TD3+BC's alpha 2.5)
+  actor_ema: 0.0  # > 0 (e.g. 0.999): evaluate and save a moving average of the actor's weights, avg <- d avg + (1 - d) actor after each actor step; 0: off
   policy_noise: 0.4  # target policy smoothing noise std (radians)
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)

@@ -45,6 +45,9 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     anchor = T.td3.make_anchor(cfg, actor, resumed)
     critic = make_critic(spec, device)
     loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
+    # optim.actor_ema > 0: a moving average of the actor's weights is what gets evaluated and saved
+    average = T.td3.make_actor_average(cfg, actor, resumed)
+    deployed = actor if average is None else average.module
     exploration = T.td3.make_exploration(cfg, spec, actor)
     optim = T.td3.make_optimizers(cfg, loss)
     progress = {"frames": 0, "updates": 0}
@@ -56,14 +59,14 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
     if progress["frames"] < cfg.collector.total_frames:
         collector = T.make_collector(cfg, env, exploration, progress["frames"])
     buffer = T.make_replay_buffer(cfg, device)
-    evaluator = T.Evaluator(cfg, spec, actor, device, run_dir)
+    evaluator = T.Evaluator(cfg, spec, deployed, device, run_dir)
     ckpt_path = run_dir / "checkpoints" / "last.pt"
 
     def checkpoint(name="last.pt"):
         state = C.training_state(
             cfg,
             spec,
-            actor,
+            deployed,
             loss,
             optim,
             env,
@@ -96,6 +99,8 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
                 sample = buffer.sample()
                 out = update(sample, update_actor, train_actor)
+                if average is not None and update_actor and train_actor:
+                    average.step()
                 T.update_priorities(buffer, sample, out.pop("td_error"))  # prioritized replay only
                 losses.append(out)
             metrics.update(T.mean_losses(losses))  # the q, actor (and anchor) losses

@@ -8,6 +8,7 @@ gradient step; ``TD3Loss`` stays the owner of every parameter (checkpoints store
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import torch
@@ -28,6 +29,8 @@ __all__ = [
     "warm_start",
     "actor_frozen",
     "make_anchor",
+    "ActorAverage",
+    "make_actor_average",
     "make_loss",
     "make_exploration",
     "make_optimizers",
@@ -48,6 +51,10 @@ def validate(cfg: DictConfig) -> None:
     for key in ("optim.compile", "optim.fused"):
         check_bool(cfg, key)
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
+    if check(cfg, "optim.actor_ema", float, 0, 1, default=0.0) == 1:
+        raise ConfigError(
+            "optim.actor_ema must be >= 0 and < 1 (0: off; 1 would never move the average), got 1"
+        )
     check(cfg, "optim.bc_coef", float, 0, default=0.0)
     init_from = OmegaConf.select(cfg, "init_from", default=None)
     if OmegaConf.select(cfg, "optim.bc_coef", default=0.0) > 0 and init_from is None:
@@ -110,6 +117,50 @@ def make_anchor(cfg: DictConfig, actor, resumed: dict | None) -> dict | None:
     net = actor[0].module
     named = [*net.named_parameters(), *net.named_buffers()]
     return {k: v.detach().clone() for k, v in named}
+
+
+class ActorAverage:
+    """An exponential moving average of the actor's weights: the actor that is deployed.
+
+    ``module`` is a copy of the actor (same class, same spec) whose parameters are the average;
+    :meth:`step` moves them toward the live actor's, ``avg <- decay avg + (1 - decay) actor``,
+    after every actor step. The live actor keeps training (and exploring) as before; the
+    evaluations, ``best.pt`` and the checkpoint's ``"actor"`` entry, which ``--policy
+    checkpoint`` loads, are the average. Resuming restores the live actor from the loss state
+    and the average from ``"actor"``. ``decay`` d averages over about ``1 / (1 - d)`` actor
+    steps (0.999: ~1,000, i.e. ~4,000 frames at the default update ratio and delay).
+    """
+
+    def __init__(self, actor, decay: float):
+        if not 0 < decay < 1:
+            raise ValueError(f"ActorAverage: decay must be in (0, 1), got {decay!r}")
+        self.module = copy.deepcopy(actor).requires_grad_(False)
+        self.weight = 1.0 - float(decay)
+        self._avg = [p.data for p in self.module.parameters()]
+        self._live = [p.data for p in actor.parameters()]
+        self._avg_buffers = [b.data for b in self.module.buffers()]
+        self._live_buffers = [b.data for b in actor.buffers()]
+
+    @torch.no_grad()
+    def step(self) -> None:
+        torch._foreach_lerp_(self._avg, self._live, self.weight)
+        if self._avg_buffers:
+            torch._foreach_copy_(self._avg_buffers, self._live_buffers)
+
+
+def make_actor_average(cfg: DictConfig, actor, resumed: dict | None) -> ActorAverage | None:
+    """``optim.actor_ema`` = d > 0: the :class:`ActorAverage` of ``actor``; None when 0.
+
+    Call it after :func:`warm_start` (the average starts at the ``init_from`` actor). A resumed
+    run loads the average it saved as its ``"actor"``.
+    """
+    decay = float(OmegaConf.select(cfg, "optim.actor_ema", default=0.0))
+    if decay == 0:
+        return None
+    average = ActorAverage(actor, decay)
+    if resumed is not None:
+        average.module.load_state_dict(resumed["actor"])
+    return average
 
 
 def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss, SoftUpdate]:
