@@ -2,13 +2,15 @@
 #   python recipes/td3_multimodal.py [key=value ...]
 #
 # The actor sees (robot position, measurements, estimates), scaled to [0, 1] with bearings as
-# (cos, sin) pairs, and the remaining time: 2 + 4m + 1 numbers. CPU default, sized for a
-# 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64 grid (cell 0.31; the env
-# runs ~3x faster than at 200 x 200).
-# Measured here (48k frames, 12-21 min of training on the shared 2 cores; 100 episodes, seed 0):
-# final error 0.223 / 0.270 / 0.245 mean for seeds 0 / 1 / 2, against random 2.47 and
-# greedy-local 0.14 (docs/results.md, learned policies). The atan2 heading, the information-gain
-# reward and the time feature are what moved it from the earlier 0.85 (docs/learning.md).
+# (cos, sin) pairs, each target's belief statistics (mean, standard deviations, correlation,
+# entropy) and the remaining time: 2 + 10m + 1 numbers. CPU default, sized for a 2-core machine
+# in about 10 minutes: 2 targets, bearing, a 64 x 64 grid (cell 0.31; the env runs ~3x faster
+# than at 200 x 200).
+# Measured here (48k frames, 8.9-14 min with a 100-episode evaluation, two to three jobs on the
+# 2 cores; 100 episodes, seed 0): final error 0.175 / 0.176 / 0.162 mean for seeds 0 / 1 / 2
+# (1.20x greedy-local's 0.143; random 2.47). Without the belief statistics the same run scored
+# 0.246 over three seeds. The atan2 heading, the information-gain reward, the time feature and
+# the belief statistics are what moved it from the earlier 0.85 (docs/learning.md).
 # The paper's setting (200 x 200 grid, long budget) is config_multimodal_paper.yaml:
 #   python recipes/td3_multimodal.py --config-name config_multimodal_paper
 
@@ -43,7 +45,8 @@ model:  # networks (activeloc.models.ModelSpec)
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)
   normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi
   bearing_encoding: cossin  # cossin: each bearing as (cos z, sin z); angle: raw radians
-  belief_stats: false  # true: + per target the belief's mean, std (x, y), correlation, entropy
+  belief_stats: true  # + per target the belief's mean, std (x, y), correlation, entropy; 48k frames,
+                      # 3 seeds: 0.171 mean with them, 0.246 without (docs/results.md)
   time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
   actor_net: mlp  # mlp, or target_sum (needs heading atan2): one MLP shared by the targets
                   # scores heading_bins headings per target, summed over targets (greedy-local's

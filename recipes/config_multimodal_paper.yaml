@@ -15,9 +15,10 @@ env:
   num_envs: 32  # batched on the GPU
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
 
-model:  # the paper's actor and observation (the CPU default: atan2 heading, time feature)
+model:  # the paper's actor and observation (the CPU default: atan2 heading, belief statistics, time feature)
   heading: tanh
   heading_scale: 1.0  # pi tanh(u)
+  belief_stats: false
   time_feature: false
 
 collector:

@@ -1,6 +1,6 @@
 """TD3 on the paper's multimodal vector: the "TD3 multimodal" policy.
 
-    python recipes/td3_multimodal.py                                   # CPU default, ~15 minutes
+    python recipes/td3_multimodal.py                                   # CPU default, ~10 minutes
     python recipes/td3_multimodal.py env.num_targets=4 env.sensor=range collector.total_frames=90000
     python recipes/td3_multimodal.py --config-name config_multimodal_paper  # 200 x 200 (GPU)
     python recipes/td3_multimodal.py resume=runs/td3_multimodal-.../checkpoints/last.pt
@@ -8,7 +8,9 @@
         --checkpoint runs/td3_multimodal-.../checkpoints/last.pt
 
 The actor sees ``observation``: robot position, this step's measurements and the current
-estimates (2 + 4m numbers for bearings as (cos, sin) pairs). The TD3 loop is the image recipe's,
+estimates (2 + 4m numbers for bearings as (cos, sin) pairs: the paper's vector), and by default
+each target's belief statistics (mean, standard deviations, correlation, entropy) and the
+remaining time (2 + 10m + 1 numbers). The TD3 loop is the image recipe's,
 ``td3_image.py`` beside this file (Python puts a script's own folder first on ``sys.path``).
 """
 

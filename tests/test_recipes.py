@@ -306,6 +306,17 @@ def test_make_env_keys_match_the_model_spec():
     assert plain.reset()["observation"].shape[-1] == 2 + 4 * 3
 
 
+def test_the_paper_multimodal_config_keeps_the_papers_vector_while_the_cpu_default_adds_to_it():
+    with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
+        paper = compose(config_name="config_multimodal_paper")
+        cpu = compose(config_name="config_multimodal")
+    m = paper.env.num_targets
+    assert T.make_model_spec(paper).observation_size() == 2 + 4 * m  # no statistics, no time
+    assert paper.env.reward == "error"
+    # the CPU default: + 6 belief statistics per target and the remaining time
+    assert T.make_model_spec(cpu).observation_size() == 2 + 10 * cpu.env.num_targets + 1
+
+
 def test_mean_losses_averages_each_key_over_the_updates_that_returned_it():
     losses = [
         {"train/q_loss": torch.tensor(1.0)},

@@ -1,5 +1,5 @@
 # @package _global_
-# Pure TD3 (no expert) with the target-sum actor: the default td3_multimodal.py run (bearing,
+# Pure TD3 (no expert) with the target-sum actor: the td3_multimodal.py default of its time (no belief statistics) (bearing,
 # m = 2, 64 x 64, 48k frames, the information-gain reward, the time feature, atan2 heading) with
 # model.actor_net=target_sum (per-target heading scores summed over the targets); the critic is
 # the default MLP.
@@ -8,4 +8,5 @@
 #       --sensor bearing --num-targets 2 --grid-size 64 --episodes 100 --seed 0 --threads 1
 # (benchmarks/learned_rows.sh runs both and writes docs/data/learned/.)
 model:
+  belief_stats: false  # the TD3 default's observation when this row was trained
   actor_net: target_sum

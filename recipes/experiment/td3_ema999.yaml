@@ -1,0 +1,11 @@
+# @package _global_
+# Pure TD3 (no expert): the td3_multimodal.py default of its time (no belief statistics) with optim.actor_ema=0.999 (the
+# evaluated and saved actor is a moving average of the actor's weights over ~1,000 actor
+# steps, ~4,000 frames) and checkpoint.keep_best=true.
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_ema999 0
+optim:
+  actor_ema: 0.999
+checkpoint:
+  keep_best: true
+model:
+  belief_stats: false  # the TD3 default's observation when this row was trained

@@ -1,0 +1,10 @@
+# @package _global_
+# Pure TD3 (no expert): the td3_multimodal.py default of its time (no belief statistics) with the discount gamma = 0.8 (default
+# 0.95) and checkpoint.keep_best=true.
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_gamma08 0
+optim:
+  gamma: 0.8
+checkpoint:
+  keep_best: true
+model:
+  belief_stats: false  # the TD3 default's observation when this row was trained

@@ -1,0 +1,11 @@
+# @package _global_
+# Pure TD3 (no expert): td3_stats (the belief statistics in the observation) with
+# optim.actor_ema=0.999 (the evaluated and saved actor is a moving average of the actor's
+# weights over ~1,000 actor steps) and checkpoint.keep_best=true.
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_stats_ema 0
+model:
+  belief_stats: true
+optim:
+  actor_ema: 0.999
+checkpoint:
+  keep_best: true
