@@ -209,14 +209,15 @@ def test_resume_keeps_the_dataset_optimizer_and_schedule(tmp_path):
 
 @pytest.mark.slow
 def test_a_distilled_actor_warm_starts_a_td3_actor(tmp_path):
-    # The distill default reads the belief statistics; the TD3 configs' vector does not.
+    # The distill default and the TD3 multimodal default both read the belief statistics; the
+    # paper's vector (belief_stats=false) is another network.
     out = recipe("distill").train(config([f"run_dir={tmp_path}", "eval.final_episodes=0"]))
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
         overrides = ["env.grid_size=16", "env.max_steps=10"]
-        td3_cfg = compose(
-            config_name="config_multimodal", overrides=[*overrides, "model.belief_stats=true"]
+        td3_cfg = compose(config_name="config_multimodal", overrides=overrides)
+        plain_cfg = compose(
+            config_name="config_multimodal", overrides=[*overrides, "model.belief_stats=false"]
         )
-        plain_cfg = compose(config_name="config_multimodal", overrides=overrides)
     plain = T.make_model_spec(plain_cfg)
     with pytest.raises(CheckpointError, match=r"belief_stats: checkpoint True, this run False"):
         D.init_actor_from(make_actor(plain), plain, out["checkpoint"])

@@ -1,0 +1,10 @@
+# @package _global_
+# Pure TD3 (no expert), the default td3_multimodal.py run (48k frames, the information-gain
+# reward, the belief statistics and the time feature, atan2 heading) on bearing, m = 2, Brownian
+# targets (per-step variance 0.1), 64 x 64.
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_brownian_bearing_m2 0 checkpoint,random,greedy-local
+env:
+  sensor: bearing
+  num_targets: 2
+  grid_size: 64
+  target_motion: brownian
