@@ -270,7 +270,7 @@ def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
         ("model.obs=multimodal", "model.obs must be 'image' for this recipe"),
         ("checkpoint.keep_best=1", "checkpoint.keep_best must be true or false, got 1"),
-        ("optim.actor_ema=1.0", "optim.actor_ema must be >= 0 and < 1"),
+        ("optim.actor_ema=1.0", "optim.actor_ema must be a finite number >= 0 and < 1, got 1.0"),
         ("optim.actor_ema=-0.5", "optim.actor_ema must be a finite number >= 0"),
     ],
 )

@@ -54,9 +54,18 @@ def check_bool(cfg, key: str, default=False) -> bool:
 
 
 def check(
-    cfg, key: str, kind=float, low=None, high=None, low_open=False, choices=None, default=None
+    cfg,
+    key: str,
+    kind=float,
+    low=None,
+    high=None,
+    low_open=False,
+    high_open=False,
+    choices=None,
+    default=None,
 ):
-    """Return ``cfg.<key>`` (``default`` if absent) if of ``kind`` in [low, high] or ``choices``."""
+    """Return ``cfg.<key>`` (``default`` if absent) if of ``kind`` in [low, high] or ``choices``
+    (``low_open`` / ``high_open``: that bound excluded)."""
     value = OmegaConf.select(cfg, key, default=default)
     if choices is not None:
         if value not in choices:
@@ -68,13 +77,13 @@ def check(
     else:
         ok, what = is_num and math.isfinite(value), "a finite number"
     ok = ok and (low is None or (value > low if low_open else value >= low))
-    ok = ok and (high is None or value <= high)
+    ok = ok and (high is None or (value < high if high_open else value <= high))
     if not ok:
         bounds = []
         if low is not None:
             bounds.append(f"{'>' if low_open else '>='} {low}")
         if high is not None:
-            bounds.append(f"<= {high}")
+            bounds.append(f"{'<' if high_open else '<='} {high}")
         limits = " and ".join(bounds)
         raise ConfigError(f"{key} must be {what}{' ' + limits if limits else ''}, got {value!r}")
     return value

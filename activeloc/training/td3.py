@@ -51,10 +51,7 @@ def validate(cfg: DictConfig) -> None:
     for key in ("optim.compile", "optim.fused"):
         check_bool(cfg, key)
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
-    if check(cfg, "optim.actor_ema", float, 0, 1, default=0.0) == 1:
-        raise ConfigError(
-            "optim.actor_ema must be >= 0 and < 1 (0: off; 1 would never move the average), got 1"
-        )
+    check(cfg, "optim.actor_ema", float, 0, 1, high_open=True, default=0.0)  # 1: never moves
     check(cfg, "optim.bc_coef", float, 0, default=0.0)
     init_from = OmegaConf.select(cfg, "init_from", default=None)
     if OmegaConf.select(cfg, "optim.bc_coef", default=0.0) > 0 and init_from is None:

@@ -1,9 +1,10 @@
 #!/bin/bash
 # The learning-signal ablation of docs/learning.md: the TD3 multimodal recipe as it was before
 # the ablation (atan2 heading, the error reward, the paper's vector: BEFORE pins the fields
-# whose defaults the ablation and later runs changed) on the diagnostic budget (12k frames, 64 x 64, num_threads 1, one seed), with one
-# option changed per run, then all the observation options together. Run from the repository
-# root; each run's final evaluation is the 100 episodes of seed 0 (the actor alone).
+# whose defaults the ablation and later runs changed) on the diagnostic budget (12k frames,
+# 64 x 64, num_threads 1, one seed), with one option changed per run, then all the observation
+# options together. Run from the repository root; each run's final evaluation is the 100
+# episodes of seed 0 (the actor alone).
 export OMP_NUM_THREADS=1 PYTHONPATH=$PWD
 mkdir -p runs/ablation
 COMMON="collector.total_frames=12000 exploration.annealing_frames=10000 eval.every_frames=12000 eval.episodes=8 checkpoint.every_frames=12000 logger.backends=[csv] logger.progress_bar=false logger.episode_figures=false num_threads=1 eval.baselines=[]"
