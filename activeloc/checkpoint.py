@@ -48,6 +48,7 @@ __all__ = [
     "DeployedActor",
     "load_actor",
     "training_state",
+    "load_loss_state",
     "restore_training_state",
     "resume_config",
 ]
@@ -279,9 +280,33 @@ def _legacy_optim(state: dict) -> dict:
     return optim
 
 
+def load_loss_state(loss, saved: dict) -> None:
+    """``loss.load_state_dict(saved)``, around the entries that view other parameters.
+
+    A TD3 loss whose critics share the actor's encoder (``model.shared_encoder``) holds the
+    critics' encoder entries as expanded views of the actor's parameters, which cannot be
+    written to. They are loaded through the actor's entries and then checked against the saved
+    values; any other missing or unexpected entry is a :class:`CheckpointError`.
+    """
+    current = loss.state_dict(keep_vars=True)
+    views = {k for k, v in current.items() if v.dim() and v.shape[0] > 1 and v.stride(0) == 0}
+    result = loss.load_state_dict({k: v for k, v in saved.items() if k not in views}, strict=False)
+    missing = sorted(set(result.missing_keys) - views)
+    if missing or result.unexpected_keys:
+        raise CheckpointError(
+            "checkpoint's loss state does not fit these networks: missing "
+            f"{missing[:5]}, unexpected {sorted(result.unexpected_keys)[:5]}"
+        )
+    for key in sorted(views):
+        if key not in saved or not torch.equal(current[key].detach().cpu(), saved[key].cpu()):
+            raise CheckpointError(
+                f"checkpoint's loss state: {key!r} should equal the actor parameter it shares"
+            )
+
+
 def restore_training_state(state, loss, optimizers: dict, env, exploration=None) -> dict:
     """Load a :func:`training_state` into freshly built objects; returns the progress dict."""
-    loss.load_state_dict(state["loss"])
+    load_loss_state(loss, state["loss"])
     saved = _legacy_optim(state)
     missing = sorted(set(optimizers) - set(saved))
     if missing:

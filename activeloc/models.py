@@ -111,6 +111,10 @@ class ModelSpec:
     # the field were all "mlp".
     actor_net: str = "mlp"
     heading_bins: int = 36  # target_sum: K candidate headings 2 pi k / K scored per target
+    # image, TD3: one encoder (CNN + FC trunk) for the actor and both critics, trained by the
+    # critic loss alone; the actor's head reads its features detached (as DrQ-v2 does). Files
+    # without the field were all False (each network had its own encoder).
+    shared_encoder: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -138,13 +142,15 @@ class ModelSpec:
             fail("area_size", "a finite number > 0")
         if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
             fail("heading_scale", "a number in [1, 4]")
-        for name in ("belief_stats", "time_feature", "robot_channel"):
+        for name in ("belief_stats", "time_feature", "robot_channel", "shared_encoder"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
         if self.belief_stats and self.obs != "multimodal":
             fail("belief_stats", "false for obs='image' (the image already is the whole belief)")
         if self.robot_channel and self.obs != "image":
             fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
+        if self.shared_encoder and self.obs != "image":
+            fail("shared_encoder", "false for obs='multimodal' (the image nets have the encoder)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
             fail("max_steps", "an integer >= 1")
         if self.max_steps < 1:
@@ -375,9 +381,12 @@ class ImageActorNet(nn.Module):
 
 
 class ImageCriticNet(nn.Module):
-    def __init__(self, spec: ModelSpec):
+    """Q(image, position[, time_left], heading); ``encoder``: an existing
+    :class:`ImageStateEncoder` to share (``spec.shared_encoder``) instead of a new one."""
+
+    def __init__(self, spec: ModelSpec, encoder: ImageStateEncoder | None = None):
         super().__init__()
-        self.encoder = ImageStateEncoder(spec)
+        self.encoder = ImageStateEncoder(spec) if encoder is None else encoder
         self.head = MLP(
             in_features=self.encoder.out_features + 2, out_features=1, num_cells=list(spec.hidden)
         )
@@ -498,9 +507,23 @@ def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
     return TensorDictSequential(*parts)
 
 
-def make_critic(spec: ModelSpec, device=None) -> ValueOperator:
-    """One critic ``td -> td`` writing ``state_action_value`` (*B, 1); TD3Loss makes the twin."""
-    net = ImageCriticNet(spec) if spec.obs == "image" else VectorCriticNet(spec)
+def make_critic(spec: ModelSpec, device=None, actor=None) -> ValueOperator:
+    """One critic ``td -> td`` writing ``state_action_value`` (*B, 1); TD3Loss makes the twin.
+
+    With ``spec.shared_encoder`` the critic's encoder is ``actor``'s (:func:`make_actor`'s
+    module, the same parameters), so ``actor`` is required then.
+    """
+    if spec.shared_encoder:
+        if actor is None:
+            raise ValueError(
+                "model.shared_encoder: the critic shares the actor's encoder, so pass the actor "
+                "(make_critic(spec, device, actor=actor))"
+            )
+        net = ImageCriticNet(spec, encoder=actor[0].module.encoder)
+    elif spec.obs == "image":
+        net = ImageCriticNet(spec)
+    else:
+        net = VectorCriticNet(spec)
     return ValueOperator(net.to(device), in_keys=[*spec.obs_keys, "action"])
 
 

@@ -9,8 +9,9 @@ single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
 ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase by
 phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update),
 ``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says),
-``ours+compile`` (``optim.compile=true``). The impls run one after another (not interleaved:
-each owns a collector), so on a shared machine repeat the command and compare the shares.
+``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
+``model.shared_encoder=true``). The impls run one after another (not interleaved: each owns a
+collector), so on a shared machine repeat the command and compare the shares.
 
 Prints, per impl, the mean milliseconds per batch of each phase, its share, and frames/s.
 """
@@ -48,6 +49,8 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
         over += ["optim.fused=false", "optim.compile=false"]
     elif impl == "ours+compile":
         over += ["optim.compile=true"]
+    elif impl == "ours+shared":
+        over += ["optim.compile=false", "model.shared_encoder=true"]
     else:
         over += ["optim.compile=false"]
     cfg.merge_with(OmegaConf.from_dotlist(over))
@@ -56,7 +59,8 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
     device = torch.device("cpu")
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
-    actor, critic = make_actor(spec, device), make_critic(spec, device)
+    actor = make_actor(spec, device)
+    critic = make_critic(spec, device, actor=actor)
     loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
     optim = T.td3.make_optimizers(cfg, loss)
@@ -116,7 +120,7 @@ def main() -> None:
         "--impl",
         nargs="+",
         default=["torchrl", "ours"],
-        choices=["torchrl", "ours", "ours+compile"],
+        choices=["torchrl", "ours", "ours+compile", "ours+shared"],
     )
     ap.add_argument("--batches", type=int, default=6, help="timed batches per impl")
     ap.add_argument("--warmup", type=int, default=8, help="untimed batches that fill the buffer")
@@ -127,6 +131,8 @@ def main() -> None:
     print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
     for obs in args.obs:
         for impl in args.impl:
+            if impl == "ours+shared" and obs != "image":
+                continue  # only the image nets have an encoder to share
             r = run(obs, impl, args.overrides, args.batches, args.warmup)
             cells = "  ".join(f"{k} {r['ms'][k]:7.1f} ({r['share'][k]:4.0%})" for k in PHASES)
             print(

@@ -16,6 +16,8 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
 ``ours``      :class:`activeloc.training.td3.TD3Update` (the recipe's update), Adam as the
               recipe builds it (``optim.fused``).
 ``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
+``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
+              actor and the twin critics, 2 encoder passes forward and 1 backward per update).
 
 Nothing is asserted: speed is a property of the machine, and the machine is shared.
 """
@@ -58,7 +60,10 @@ def random_batch(spec, batch: int) -> TensorDict:
             return {"observation": torch.rand(batch, spec.observation_size(), generator=g)}
         s = spec.image_size
         image = torch.randint(0, 256, (batch, 1, s, s), generator=g, dtype=torch.uint8)
-        return {"belief_image": image, "robot_position": torch.rand(batch, 2, generator=g) * 20}
+        out = {"belief_image": image, "robot_position": torch.rand(batch, 2, generator=g) * 20}
+        if spec.time_feature:
+            out["time_left"] = torch.rand(batch, 1, generator=g)
+        return out
 
     nxt = obs()
     nxt.update(
@@ -74,7 +79,8 @@ def random_batch(spec, batch: int) -> TensorDict:
 def build(cfg):
     spec = T.make_model_spec(cfg)
     torch.manual_seed(0)
-    actor, critic = make_actor(spec), make_critic(spec)
+    actor = make_actor(spec)
+    critic = make_critic(spec, actor=actor)
     loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
     return spec, actor, critic, loss, target_updater, T.td3.make_optimizers(cfg, loss)
 
@@ -165,6 +171,10 @@ def main() -> None:
             "plain": plain_update(base),
             "ours": ours_update(load_cfg(obs, args.batch, ["optim.compile=false"])),
         }
+        if obs == "image":  # one encoder for the actor and the twin critics
+            variants["ours+shared"] = ours_update(
+                load_cfg(obs, args.batch, ["optim.compile=false", "model.shared_encoder=true"])
+            )
         if not args.no_compile:
             variants["ours+compile"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=true"])
@@ -192,6 +202,11 @@ def main() -> None:
                     f"{spread:>8.0%}{first[name]:>11.2f}"
                 )
             print(f"torchrl / ours: {med['torchrl'] / med['ours']:.2f}x")
+            if "ours+shared" in med:
+                print(
+                    f"torchrl / ours+shared: {med['torchrl'] / med['ours+shared']:.2f}x, "
+                    f"ours / ours+shared: {med['ours'] / med['ours+shared']:.2f}x"
+                )
 
 
 if __name__ == "__main__":

@@ -64,15 +64,16 @@ def critic_report(path, cfg: EvalConfig) -> dict:
     from omegaconf import OmegaConf
 
     from activeloc import training as T
-    from activeloc.checkpoint import load_checkpoint
+    from activeloc.checkpoint import load_checkpoint, load_loss_state
     from activeloc.models import ModelSpec, make_actor, make_critic
 
     state = load_checkpoint(path)
     spec = ModelSpec.from_dict(dict(state["model"]))
-    actor, critic = make_actor(spec), make_critic(spec)
+    actor = make_actor(spec)
+    critic = make_critic(spec, actor=actor)
     actor.load_state_dict(state["actor"])
     loss, _ = T.td3.make_loss(OmegaConf.create(state["config"]), spec, actor, critic)
-    loss.load_state_dict(state["loss"])
+    load_loss_state(loss, state["loss"])
     from activeloc.transforms import make_env
 
     env = make_env(

@@ -43,7 +43,7 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
         print(f"init_from: the actor of {cfg.init_from} ({source['algorithm']}, {frames} frames)")
     # optim.bc_coef > 0: a frozen copy of that actor, which the actor loss keeps the policy near
     anchor = T.td3.make_anchor(cfg, actor, resumed)
-    critic = make_critic(spec, device)
+    critic = make_critic(spec, device, actor=actor)  # actor: its encoder, if model.shared_encoder
     loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
     # optim.actor_ema > 0: a moving average of the actor's weights is what gets evaluated and saved
     average = T.td3.make_actor_average(cfg, actor, resumed)

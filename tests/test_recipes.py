@@ -86,6 +86,8 @@ def run(args, cwd, env_extra=None):
         ),
         # the robot channel: the update, the checkpoint and the CLI's deployed actor read it
         ("td3_image.py", "config_image", [*IMAGE, "model.robot_channel=true"]),
+        # one encoder for the actor and both critics: its update, checkpoint and the CLI
+        ("td3_image.py", "config_image", [*IMAGE, "model.shared_encoder=true"]),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )
@@ -142,7 +144,8 @@ def restore_into_fresh_objects(state):
     cfg = C.resume_config(config("config_multimodal", [f"resume={state}"]))[0]
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
-    actor, critic = make_actor(spec), make_critic(spec)
+    actor = make_actor(spec)
+    critic = make_critic(spec, actor=actor)  # the actor's encoder with model.shared_encoder
     loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
     optim = T.td3.make_optimizers(cfg, loss)

@@ -3,6 +3,7 @@ the atan2 heading of the TD3 actor."""
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
@@ -11,6 +12,7 @@ import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
 
+from activeloc import checkpoint as C
 from activeloc import training as T
 from activeloc.checkpoint import CheckpointError
 from activeloc.models import ModelSpec, make_actor, make_critic, make_sac_actor
@@ -42,7 +44,8 @@ def setup(obs, model=(), optim=()):
     cfg.optim.merge_with(dict(optim))
     spec = T.make_model_spec(cfg)
     torch.manual_seed(0)
-    actor, critic = make_actor(spec), make_critic(spec)
+    actor = make_actor(spec)
+    critic = make_critic(spec, actor=actor)  # the actor's encoder with model.shared_encoder
     loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
     return cfg, spec, actor, loss, target_updater, T.td3.make_optimizers(cfg, loss)
 
@@ -293,3 +296,148 @@ def test_an_anchor_is_passed_exactly_when_bc_coef_is_set():
     assert T.td3.make_anchor(OmegaConf.create({"optim": {"bc_coef": 0.0}}), actor, None) is None
     with pytest.raises(CheckpointError, match="no anchor actor"):
         T.td3.make_anchor(cfg, actor, {"actor": {}})
+
+
+# ---------------------------------------------------------------- model.shared_encoder (image)
+SHARED = {"shared_encoder": True, "heading": "atan2", "time_feature": True}
+
+
+def shared_sample(spec, n=16) -> TensorDict:
+    td = sample(spec, n)
+    g = torch.Generator().manual_seed(2)
+    td["time_left"] = torch.rand(n, 1, generator=g)
+    td["next", "time_left"] = torch.rand(n, 1, generator=g)
+    return td
+
+
+def test_shared_encoder_is_one_set_of_parameters_held_by_the_critic_optimizer():
+    cfg, spec, actor, loss, _, optim = setup("image", SHARED)
+    encoder = dict(actor[0].module.encoder.named_parameters())
+    qvalue = loss.qvalue_network_params.flatten_keys(".")
+    for name, p in encoder.items():  # both critics read the actor's tensors, no copy of their own
+        view = qvalue[f"module.encoder.{name}"]
+        assert view.shape == (2, *p.shape) and view.data_ptr() == p.data_ptr(), name
+    held = {id(p) for opt in ("critic", "actor") for g in optim[opt].param_groups
+            for p in g["params"]}  # fmt: skip
+    in_critic = {id(p) for g in optim["critic"].param_groups for p in g["params"]}
+    in_actor = {id(p) for g in optim["actor"].param_groups for p in g["params"]}
+    assert all(id(p) in in_critic and id(p) not in in_actor for p in encoder.values())
+    head = actor[0].module.head.parameters()
+    assert all(id(p) in in_actor for p in head) and held == in_critic | in_actor
+    # the unshared image critics keep their own encoders
+    plain = setup("image", {"heading": "atan2"})
+    assert plain[3].qvalue_network_params.flatten_keys(".")["module.encoder.fc.0.0.weight"].shape[
+        0
+    ] == 2 and all(p.requires_grad for p in plain[3].qvalue_network_params.values(True, True))
+
+
+def test_shared_encoder_critic_step_matches_the_full_networks_and_trains_the_encoder():
+    """The critic loss and its gradients, against the whole actor and critic modules called on
+    the loss's parameters (the update itself calls the encoder and the heads apart)."""
+    from torch.func import functional_call
+
+    cfg, spec, actor, loss, _, optim = setup("image", SHARED)
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    td = shared_sample(spec)
+    obs = [td[k] for k in spec.obs_keys]
+    nxt = [td["next", k] for k in spec.obs_keys]
+    actor_net, critic_net = loss.actor_network[0].module, loss.qvalue_network.module
+    prefix = "module.0.module."
+
+    def named(params, drop):
+        return {k[len(drop) :]: v for k, v in params.flatten_keys(".").items()}
+
+    a_params = {k: v.detach().clone().requires_grad_() for k, v in
+                named(loss.actor_network_params, prefix).items()}  # fmt: skip
+    t_actor = named(loss.target_actor_network_params, prefix)
+    c_params = named(loss.qvalue_network_params, "module.")
+    t_critic = named(loss.target_qvalue_network_params, "module.")
+    heads = {k: v.detach().clone().requires_grad_() for k, v in c_params.items() if "head" in k}
+    torch.manual_seed(5)
+    noise = (torch.randn_like(td["action"]) * 0.4).clamp(-1.0, 1.0)
+    with torch.no_grad():
+        out = functional_call(actor_net, t_actor, tuple(nxt))
+        next_a = (torch.atan2(out[..., 1:], out[..., :1]) + noise).clamp(-math.pi, math.pi)
+        next_q = torch.stack([
+            functional_call(critic_net, {k: v[i] for k, v in t_critic.items()}, (*nxt, next_a))
+            for i in range(2)
+        ]).min(0)[0]  # fmt: skip
+        y = td["next", "reward"] + 0.95 * (~td["next", "terminated"]) * next_q
+    want = 0.0
+    for i in range(2):
+        p = {**{k: v[i] for k, v in heads.items()},
+             **{f"encoder.{k[len('encoder.'):]}": v for k, v in a_params.items()
+                if k.startswith("encoder.")}}  # fmt: skip
+        want = want + torch.nn.functional.mse_loss(
+            functional_call(critic_net, p, (*obs, td["action"])), y
+        )
+    want.backward()
+    actor_head = {k: v.clone() for k, v in a_params.items() if k.startswith("head.")}
+    torch.manual_seed(5)
+    got = update(td, update_actor=False)
+    torch.testing.assert_close(got["train/q_loss"], want.detach(), atol=1e-5, rtol=1e-5)
+    live = dict(actor_net.named_parameters())
+    for k, v in a_params.items():
+        if k.startswith("encoder."):  # the critic loss's gradient reached the shared encoder
+            assert v.grad.abs().sum() > 0, k
+            torch.testing.assert_close(live[k].grad, v.grad, atol=1e-5, rtol=1e-4, msg=k)
+    for k, v in actor_head.items():  # a critic step leaves the actor's head alone
+        assert torch.equal(live[k], v.detach()), k
+    critic_live = named(loss.qvalue_network_params, "module.")
+    for k, v in heads.items():
+        torch.testing.assert_close(critic_live[k].grad, v.grad, atol=1e-5, rtol=1e-4, msg=k)
+
+
+def test_shared_encoder_actor_step_moves_the_actor_head_only():
+    runs = [setup("image", SHARED) for _ in range(2)]
+    td = shared_sample(runs[0][1])
+    for (cfg, spec, _, loss, _, optim), update_actor in zip(runs, (True, False), strict=True):
+        update = T.td3.TD3Update(cfg, spec, loss, optim)
+        torch.manual_seed(3)
+        out = update(td, update_actor)
+        assert ("train/actor_loss" in out) == update_actor
+    with_actor, without = (dict(r[2][0].module.named_parameters()) for r in runs)
+    for k in with_actor:
+        same = torch.equal(with_actor[k], without[k])
+        assert same == k.startswith("encoder."), k  # the encoder: the critic step's alone
+    critics = [r[3].qvalue_network_params.flatten_keys(".") for r in runs]
+    for k in critics[0].keys():
+        assert torch.equal(critics[0][k], critics[1][k]), k
+
+
+def test_shared_encoder_state_reloads_into_fresh_objects_and_stays_shared():
+    cfg, spec, actor, loss, _, optim = setup("image", SHARED)
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    td = shared_sample(spec)
+    for step in range(3):
+        update(td, step % 2 == 1)
+    saved = {k: v.clone() for k, v in loss.state_dict().items()}
+    saved_optim = copy.deepcopy({k: o.state_dict() for k, o in optim.items()})  # not the live state
+    cfg2, spec2, actor2, loss2, _, optim2 = setup("image", SHARED)  # same seed: same init ...
+    C.load_loss_state(loss2, saved)  # ... so load the trained state over it
+    for k, o in optim2.items():
+        o.load_state_dict(saved_optim[k])
+    for k, v in loss2.state_dict().items():
+        torch.testing.assert_close(v, saved[k], msg=k)
+    enc = dict(actor2[0].module.encoder.named_parameters())
+    qvalue = loss2.qvalue_network_params.flatten_keys(".")
+    assert all(qvalue[f"module.encoder.{k}"].data_ptr() == p.data_ptr() for k, p in enc.items())
+    # the next update is the same for the reloaded objects as for the originals
+    update2 = T.td3.TD3Update(cfg2, spec2, loss2, optim2)
+    for u in (update, update2):
+        torch.manual_seed(9)
+        u(td, True)
+    assert_states_close(loss, loss2, atol=1e-6)
+
+
+def test_shared_encoder_is_refused_where_it_has_no_meaning():
+    with pytest.raises(ValueError, match="model.shared_encoder must be false for obs='multimodal'"):
+        ModelSpec(obs="multimodal", shared_encoder=True)
+    with pytest.raises(ValueError, match="model.shared_encoder must be true or false"):
+        ModelSpec(obs="image", shared_encoder=1)
+    with pytest.raises(ValueError, match="pass the actor"):
+        make_critic(ModelSpec(obs="image", image_size=16, shared_encoder=True))
+    cfg = OmegaConf.load(ROOT / "recipes" / "config_ppo_image.yaml")
+    cfg.model.shared_encoder = True
+    with pytest.raises(T.ConfigError, match="model.shared_encoder must be false for ppo"):
+        T.validate_config(cfg, obs="image", algorithm="ppo")

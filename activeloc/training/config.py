@@ -115,9 +115,14 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     except (TypeError, ValueError) as err:
         raise ConfigError(f"env: {err}") from err
     try:
-        make_model_spec(cfg)
+        spec = make_model_spec(cfg)
     except (TypeError, ValueError) as err:
         raise ConfigError(str(err)) from err
+    if spec.shared_encoder and algorithm != "td3":
+        raise ConfigError(
+            f"model.shared_encoder must be false for {algorithm} (it shares the image encoder "
+            "between TD3's actor and twin critics; only the TD3 recipes have that update)"
+        )
     n_envs = check(cfg, "env.num_envs", int, 1)
     fpb = check(cfg, "collector.frames_per_batch", int, n_envs)
     if fpb % n_envs:

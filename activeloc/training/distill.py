@@ -107,6 +107,7 @@ _OBS_ONLY = {
     "belief_stats": ("multimodal", False),
     "actor_net": ("multimodal", "mlp"),
     "robot_channel": ("image", False),
+    "shared_encoder": ("image", False),
 }
 
 

@@ -19,7 +19,7 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss
 
 from activeloc.checkpoint import CheckpointError
-from activeloc.models import ModelSpec, WrapHeading, tanh_spec, wraps_heading
+from activeloc.models import ModelSpec, WrapHeading, _action_features, tanh_spec, wraps_heading
 from activeloc.sensors import wrap_angle
 from activeloc.training.config import ConfigError, check, check_bool, validate_off_policy
 from activeloc.training.distill import heading_loss
@@ -165,6 +165,11 @@ def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss,
 
     The smoothed target action is clamped to the tanh range [-k pi, k pi], not to [-pi, pi]: the
     critic reads (cos a, sin a), so a heading pushed past pi by the noise just goes round.
+
+    With ``spec.shared_encoder`` (the critic built with ``make_critic(spec, actor=actor)``) the
+    loss keeps one copy of the encoder: ``separate_losses=True`` makes the twin critics' encoder
+    entries views of the actor's parameters (otherwise TD3Loss would re-draw a private copy per
+    critic). :class:`TD3Update` then trains that encoder with the critic loss.
     """
     o = cfg.optim
     loss = TD3Loss(
@@ -177,6 +182,7 @@ def make_loss(cfg: DictConfig, spec: ModelSpec, actor, critic) -> tuple[TD3Loss,
         loss_function=o.loss_function,
         delay_actor=True,
         delay_qvalue=True,
+        separate_losses=spec.shared_encoder,
     )
     loss.make_value_estimator(gamma=o.gamma)
     return loss, SoftUpdate(loss, eps=o.target_update_polyak)
@@ -209,12 +215,22 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Opt
     """``{"actor": Adam, "critic": Adam}`` over the loss's actor and twin-critic parameters.
 
     ``optim.fused`` (default false) uses Adam's fused kernel (one pass over all parameters)
-    instead of torch's default multi-tensor loop; results agree to float rounding.
+    instead of torch's default multi-tensor loop; results agree to float rounding. With
+    ``model.shared_encoder`` the encoder's parameters (the actor's) belong to the critic's Adam,
+    and the actor's Adam holds its head alone (:class:`TD3Update`).
     """
     o = cfg.optim
     fused = {"fused": True} if OmegaConf.select(cfg, "optim.fused", default=False) else {}
-    actor_params = list(loss.actor_network_params.flatten_keys().values())
-    critic_params = list(loss.qvalue_network_params.flatten_keys().values())
+    actor_named = loss.actor_network_params.flatten_keys(".")
+    critic_params = [
+        p for p in loss.qvalue_network_params.flatten_keys().values() if p.requires_grad
+    ]  # with a shared encoder its entries here are views of the actor's (no grad of their own)
+    if OmegaConf.select(cfg, "model.shared_encoder", default=False):
+        encoder = [v for k, v in actor_named.items() if k.startswith(_ENCODER)]
+        actor_params = [v for k, v in actor_named.items() if not k.startswith(_ENCODER)]
+        critic_params = encoder + critic_params
+    else:
+        actor_params = list(actor_named.values())
     return {
         "actor": torch.optim.Adam(
             actor_params, lr=o.lr_actor, weight_decay=o.weight_decay, **fused
@@ -223,6 +239,15 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Opt
             critic_params, lr=o.lr_critic, weight_decay=o.weight_decay, **fused
         ),
     }
+
+
+# The actor's encoder entries in the loss's actor_network_params (flattened with ".").
+_ENCODER = "module.0.module.encoder."
+
+
+def _sub(params: dict, prefix: str) -> dict[str, torch.Tensor]:
+    """The entries of ``params`` under ``prefix``, by their names below it."""
+    return {k[len(prefix) :]: v for k, v in params.items() if k.startswith(prefix)}
 
 
 def _net_params(params, prefix: tuple) -> dict[str, torch.Tensor]:
@@ -255,6 +280,15 @@ class TD3Update:
     anchor actor's headings play the dataset actions of TD3+BC, with the periodic heading loss
     of distillation, and the ``mean|Q|`` factor (not back-propagated) makes c independent of
     the reward's scale; TD3+BC's alpha corresponds to c = 2 / alpha (c = 0.8 for its 2.5).
+
+    ``model.shared_encoder`` (image): the actor and both critics read one encoder, as in DrQ-v2.
+    Each update encodes the sample's observations once with the online encoder (its gradient
+    comes from the twin-critic loss alone) and the next observations once with the target
+    encoder (the target actor's, which the target critics' copies equal); the actor step reuses
+    the observations' features, detached, so the actor loss trains the actor's head only. That
+    is 2 encoder passes forward and 1 backward per update instead of 6.5 and 2.5 (the image
+    update's cost). TorchRL's ``TD3Loss`` has no such update (its critic loss leaves shared
+    parameters alone), so this mode has no TorchRL reference path.
     """
 
     def __init__(
@@ -300,6 +334,17 @@ class TD3Update:
         self.gamma = float(o.gamma)
         self.loss_function = o.loss_function
         self.tau = 1.0 - float(o.target_update_polyak)
+        self.shared = spec.shared_encoder
+        if self.shared:
+            self.encoder_net = self.actor_net.encoder
+            self.actor_head, self.critic_head = self.actor_net.head, self.critic_net.head
+            self.encoder_params = _sub(self.actor_params, "encoder.")
+            self.target_encoder_params = _sub(self.target_actor_params, "encoder.")
+            self.actor_head_params = _sub(self.actor_params, "head.")
+            self.target_actor_head_params = _sub(self.target_actor_params, "head.")
+            self.critic_head_params = _sub(self.critic_params, "head.")
+            self.target_critic_head_params = _sub(self.target_critic_params, "head.")
+            self.critic_step, self.actor_step = self.shared_critic_step, self.shared_actor_step
         self._critic_step, self._actor_step = self.critic_step, self.actor_step
         if OmegaConf.select(cfg, "optim.compile", default=False):
             self._critic_step = torch.compile(self.critic_step, dynamic=False)
@@ -307,7 +352,10 @@ class TD3Update:
 
     # -- networks on tensors
     def _action(self, params, obs) -> torch.Tensor:
-        out = torch.func.functional_call(self.actor_net, params, obs)
+        return self._heading(torch.func.functional_call(self.actor_net, params, obs))
+
+    def _heading(self, out: torch.Tensor) -> torch.Tensor:
+        """The actor network's output -> the heading (as the actor's heading module does)."""
         if self.atan2:
             return torch.atan2(out[..., 1:], out[..., :1])
         action = self.max_action * torch.tanh(out)
@@ -323,6 +371,18 @@ class TD3Update:
             [
                 torch.func.functional_call(
                     self.critic_net, {k: v[i] for k, v in params.items()}, (*obs, action)
+                )
+                for i in range(self.num_critics)
+            ]
+        ).squeeze(-1)
+
+    def _twin_q_heads(self, params, state, action) -> torch.Tensor:
+        """(2, *B) values of both critic heads on encoder features (shared encoder)."""
+        x = torch.cat((state, _action_features(action)), -1)
+        return torch.stack(
+            [
+                torch.func.functional_call(
+                    self.critic_head, {k: v[i] for k, v in params.items()}, (x,)
                 )
                 for i in range(self.num_critics)
             ]
@@ -347,17 +407,52 @@ class TD3Update:
             next_q = self._twin_q(self.target_critic_params, next_obs, next_action).min(0)[0]
             target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
         q = self._twin_q(self.critic_params, obs, action)
-        per_sample = self._distance(q, target.expand_as(q)).sum(0)
-        if weight is None:
-            q_loss = per_sample.mean()
-        else:
-            weight = weight.reshape(per_sample.shape)
-            q_loss = (per_sample * weight).sum() / weight.sum()
+        q_loss = self._critic_loss(q, target, weight)
         opt = self.optim["critic"]
         opt.zero_grad(set_to_none=True)
         q_loss.backward()
         opt.step()
         return q_loss.detach(), (q.detach() - target).abs().amax(0)
+
+    def _critic_loss(self, q, target, weight):
+        per_sample = self._distance(q, target.expand_as(q)).sum(0)
+        if weight is None:
+            return per_sample.mean()
+        weight = weight.reshape(per_sample.shape)
+        return (per_sample * weight).sum() / weight.sum()
+
+    def shared_critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
+        """:meth:`critic_step` with one encoder; also returns the observations' features
+        (detached) for :meth:`shared_actor_step`."""
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        with torch.no_grad():
+            call = torch.func.functional_call
+            next_state = call(self.encoder_net, self.target_encoder_params, next_obs)
+            next_out = call(self.actor_head, self.target_actor_head_params, (next_state,))
+            next_action = (self._heading(next_out) + noise).clamp(-self.max_action, self.max_action)
+            next_q = self._twin_q_heads(
+                self.target_critic_head_params, next_state, next_action
+            ).min(0)[0]
+            target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
+        state = torch.func.functional_call(self.encoder_net, self.encoder_params, obs)
+        q = self._twin_q_heads(self.critic_head_params, state, action)
+        q_loss = self._critic_loss(q, target, weight)
+        opt = self.optim["critic"]
+        opt.zero_grad(set_to_none=True)
+        q_loss.backward()
+        opt.step()
+        return q_loss.detach(), (q.detach() - target).abs().amax(0), state.detach()
+
+    def shared_actor_step(self, obs, state) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`actor_step` on the features ``state`` of :meth:`shared_critic_step` (the
+        encoder before that step's update, as DrQ-v2 encodes once per update)."""
+        critic = {k: v.detach() for k, v in self.critic_head_params.items()}
+        out = torch.func.functional_call(self.actor_head, self.actor_head_params, (state,))
+        action = self._heading(out)
+        q = self._twin_q_heads(critic, state, action)[0]
+        return self._finish_actor_step(obs, action, q)
 
     def actor_step(self, obs) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The actor step and the soft target update; returns the actor loss and, with an
@@ -365,6 +460,10 @@ class TD3Update:
         critic = {k: v.detach() for k, v in self.critic_params.items()}
         action = self._action(self.actor_params, obs)
         q = self._twin_q(critic, obs, action)[0]
+        return self._finish_actor_step(obs, action, q)
+
+    def _finish_actor_step(self, obs, action, q):
+        """The actor loss on ``q`` = Q1(obs, actor(obs)), its step and the target update."""
         a_loss = -q.mean()
         away = None
         if self.anchor_params is not None:
@@ -388,7 +487,7 @@ class TD3Update:
     def __call__(self, sample, update_actor: bool, train_actor: bool = True) -> dict:
         obs = tuple(sample[k] for k in self.obs_keys)
         next_obs = tuple(sample["next", k] for k in self.obs_keys)
-        q_loss, td_error = self._critic_step(
+        q_loss, td_error, *state = self._critic_step(
             obs,
             sample["action"],
             sample["next", "reward"],
@@ -398,7 +497,7 @@ class TD3Update:
         )
         out = {"train/q_loss": q_loss, "td_error": td_error}
         if update_actor and train_actor:
-            out["train/actor_loss"], away = self._actor_step(obs)
+            out["train/actor_loss"], away = self._actor_step(obs, *state)
             if away is not None:
                 out["train/anchor_heading_loss"] = away
         elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not

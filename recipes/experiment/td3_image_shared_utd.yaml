@@ -1,0 +1,9 @@
+# @package _global_
+# td3_image_shared with the update budget it saves spent on more updates: twice the batch (128)
+# and twice the updates per frame (0.5, the multimodal recipe's ratio), 4x the samples per frame.
+#   bash benchmarks/learned_rows.sh td3_image td3_image_shared_utd 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+optim:
+  batch_size: 128
+  utd_ratio: 0.5
