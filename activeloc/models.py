@@ -99,7 +99,9 @@ class ModelSpec:
     num_targets: int = 2  # the multimodal vector's size depends on it; the image does not
     normalize: bool = True  # multimodal: scale positions and measurements (MultimodalObservation)
     bearing_encoding: str = "cossin"  # multimodal: bearings as (cos, sin) or raw angles
-    belief_stats: bool = False  # multimodal: + per-target belief mean, std, corr, entropy (6m)
+    # + per-target belief mean, std, corr, entropy (6m): in the multimodal vector, or (image)
+    # as a ``belief_stats`` input next to the position; an image actor then has a fixed m
+    belief_stats: bool = False
     time_feature: bool = False  # + remaining episode time (vector entry, or time_left by p_t)
     # image: a second input channel marking the robot's position (a one-pixel Gaussian drawn
     # by the encoder from robot_position), so the convolutions see it beside the beliefs
@@ -145,8 +147,6 @@ class ModelSpec:
         for name in ("belief_stats", "time_feature", "robot_channel", "shared_encoder"):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
-        if self.belief_stats and self.obs != "multimodal":
-            fail("belief_stats", "false for obs='image' (the image already is the whole belief)")
         if self.robot_channel and self.obs != "image":
             fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
         if self.shared_encoder and self.obs != "image":
@@ -173,7 +173,12 @@ class ModelSpec:
         """The tensordict keys the actor reads (the critic reads these plus ``action``)."""
         if self.obs == "multimodal":
             return ["observation"]
-        return ["belief_image", "robot_position", *(["time_left"] if self.time_feature else [])]
+        return [
+            "belief_image",
+            "robot_position",
+            *(["time_left"] if self.time_feature else []),
+            *(["belief_stats"] if self.belief_stats else []),
+        ]
 
     def observation_kwargs(self) -> dict:
         """The observation options of :func:`~activeloc.transforms.make_env` (and
@@ -190,9 +195,10 @@ class ModelSpec:
 
     @property
     def any_num_targets(self) -> bool:
-        """Whether the actor runs for any ``num_targets``: the image actor (its input has one
-        size for any m) and the target-sum one (it reads m from the vector's width)."""
-        return self.obs == "image" or self.actor_net == "target_sum"
+        """Whether the actor runs for any ``num_targets``: the image actor without
+        ``belief_stats`` (its input has one size for any m) and the target-sum one (it reads m
+        from the vector's width)."""
+        return (self.obs == "image" and not self.belief_stats) or self.actor_net == "target_sum"
 
     def target_blocks(self) -> tuple[int, ...]:
         """Widths of the multimodal vector's per-target blocks, in order, each block holding
@@ -325,8 +331,9 @@ class ImageStateEncoder(nn.Module):
     """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t).
 
     With ``spec.time_feature`` a third input, ``time_left`` (*B, 1), sits next to the position:
-    (*B, 3 + c). With ``spec.robot_channel`` the trunk reads (image, :func:`robot_image`) as two
-    channels: the position then also reaches the convolutions, in the beliefs' own frame.
+    (*B, 3 + c); with ``spec.belief_stats`` the next, ``belief_stats`` (*B, 6m), too. With
+    ``spec.robot_channel`` the trunk reads (image, :func:`robot_image`) as two channels: the
+    position then also reaches the convolutions, in the beliefs' own frame.
     """
 
     def __init__(self, spec: ModelSpec):
@@ -350,15 +357,17 @@ class ImageStateEncoder(nn.Module):
             nn.Tanh(),
         )
         self.area_size = spec.area_size
-        self.out_features = 2 + int(spec.time_feature) + spec.latent_dim
+        stats = 6 * spec.num_targets if spec.belief_stats else 0
+        self.out_features = 2 + int(spec.time_feature) + stats + spec.latent_dim
 
-    def forward(self, image: torch.Tensor, position: torch.Tensor, *time_left) -> torch.Tensor:
+    def forward(self, image: torch.Tensor, position: torch.Tensor, *extra) -> torch.Tensor:
+        """``extra``: ``time_left`` and / or ``belief_stats``, as ``spec.obs_keys`` lists them."""
         x, lead = _flat_images(image)
         if self.robot_channel:
             spot = robot_image(position.reshape(-1, 2), self.area_size, x.shape[-1])
             x = torch.cat((x, spot), -3)
         latent = self.fc(self.trunk(x)).reshape(*lead, -1)  # (*B, c)
-        return torch.cat((position / self.area_size, *time_left, latent), -1)
+        return torch.cat((position / self.area_size, *extra, latent), -1)
 
 
 def _action_features(action: torch.Tensor) -> torch.Tensor:
@@ -376,12 +385,12 @@ class ImageActorNet(nn.Module):
             num_cells=list(spec.hidden),
         )
 
-    def forward(self, image, position, *time_left):
-        return self.head(self.encoder(image, position, *time_left))  # (*B, 1), pre-tanh
+    def forward(self, image, position, *extra):
+        return self.head(self.encoder(image, position, *extra))  # (*B, 1), pre-tanh
 
 
 class ImageCriticNet(nn.Module):
-    """Q(image, position[, time_left], heading); ``encoder``: an existing
+    """Q(image, position[, time_left][, belief_stats], heading); ``encoder``: an existing
     :class:`ImageStateEncoder` to share (``spec.shared_encoder``) instead of a new one."""
 
     def __init__(self, spec: ModelSpec, encoder: ImageStateEncoder | None = None):
@@ -392,8 +401,8 @@ class ImageCriticNet(nn.Module):
         )
 
     def forward(self, image, position, *rest):
-        *time_left, action = rest
-        state = self.encoder(image, position, *time_left)
+        *extra, action = rest
+        state = self.encoder(image, position, *extra)
         return self.head(torch.cat((state, _action_features(action)), -1))  # (*B, 1)
 
 
@@ -589,8 +598,8 @@ class ImageValueNet(nn.Module):
             in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
         )
 
-    def forward(self, image, position, *time_left):
-        return self.head(self.encoder(image, position, *time_left))
+    def forward(self, image, position, *extra):
+        return self.head(self.encoder(image, position, *extra))
 
 
 class VectorValueNet(nn.Module):

@@ -49,6 +49,7 @@ __all__ = [
     "MultimodalObservation",
     "BeliefImage",
     "TimeLeft",
+    "BeliefStats",
     "RenderPixels",
     "make_env",
     "observation_transforms",
@@ -112,6 +113,28 @@ class _TdTransform(Transform):
 
 # Per-target belief statistics appended by ``belief_stats=True``, in this order.
 BELIEF_STATS = ("mean_x", "mean_y", "std_x", "std_y", "corr", "entropy")
+
+
+def _belief_stats(log_belief: torch.Tensor, area_size: float, normalize: bool) -> torch.Tensor:
+    """(*B, m, G, G) -> (*B, 6m) in the order of :data:`BELIEF_STATS`, target by target; with
+    ``normalize`` the mean and standard deviations are divided by L and the entropy by
+    ``log G^2``."""
+    st = B.statistics(log_belief, area_size)
+    ent, pos_scale = st.entropy, area_size if normalize else 1.0
+    if normalize:
+        ent = ent / (2.0 * math.log(log_belief.shape[-1]))
+    parts = (st.mean / pos_scale, st.std / pos_scale, st.corr.unsqueeze(-1), ent.unsqueeze(-1))
+    return torch.cat(parts, -1).flatten(-2)
+
+
+def _belief_stats_bounds(m: int, grid: int, area_size: float, normalize: bool):
+    """(low, high) lists of the 6m statistics of :func:`_belief_stats`."""
+    side = 1.0 if normalize else area_size
+    max_ent = 1.0 if normalize else 2.0 * math.log(grid)
+    # A distribution on [0, L] has std <= L / 2 (half its mass at each end).
+    low = [0.0, 0.0, 0.0, 0.0, -1.0, 0.0] * m
+    high = [side, side, side / 2, side / 2, 1.0, max_ent] * m
+    return low, high
 
 
 def _time_left(episode_step: torch.Tensor, max_steps: int) -> torch.Tensor:
@@ -216,15 +239,6 @@ class MultimodalObservation(_TdTransform):
         meas = math.pi if self.periodic else self.area_size * math.sqrt(2.0)
         return self.area_size, meas
 
-    def _stats(self, log_belief: torch.Tensor, pos_scale: float) -> torch.Tensor:
-        """(*B, m, G, G) -> (*B, 6m) in the order of :data:`BELIEF_STATS`, target by target."""
-        st = B.statistics(log_belief, self.area_size)
-        ent = st.entropy
-        if self.normalize:
-            ent = ent / (2.0 * math.log(log_belief.shape[-1]))
-        parts = (st.mean / pos_scale, st.std / pos_scale, st.corr.unsqueeze(-1), ent.unsqueeze(-1))
-        return torch.cat(parts, -1).flatten(-2)
-
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         pos = next_tensordict["robot_position"]  # (*B, 2)
         z = next_tensordict["measurement"]  # (*B, m)
@@ -237,7 +251,9 @@ class MultimodalObservation(_TdTransform):
         # Division, not multiplication by 1 / L: x <= L then gives x / L <= 1 exactly (spec).
         parts = [pos / pos_scale, meas, est.flatten(-2) / pos_scale]
         if self.belief_stats:
-            parts.append(self._stats(next_tensordict["log_belief"], pos_scale))
+            parts.append(
+                _belief_stats(next_tensordict["log_belief"], self.area_size, self.normalize)
+            )
         if self.time_feature:
             parts.append(_time_left(next_tensordict["episode_step"], self.max_steps))
         next_tensordict.set(self.out_keys[0], torch.cat(parts, -1))
@@ -262,10 +278,8 @@ class MultimodalObservation(_TdTransform):
         high = [hi_pos] * 2 + [hi_z] * width + [side] * (2 * m)
         if self.belief_stats:
             G = observation_spec["log_belief"].shape[-1]
-            max_ent = 1.0 if self.normalize else 2.0 * math.log(G)
-            # A distribution on [0, L] has std <= L / 2 (half its mass at each end).
-            low += [0.0, 0.0, 0.0, 0.0, -1.0, 0.0] * m
-            high += [side, side, side / 2, side / 2, 1.0, max_ent] * m
+            stats_low, stats_high = _belief_stats_bounds(m, G, self.area_size, self.normalize)
+            low, high = low + stats_low, high + stats_high
         if self.time_feature:
             low, high = low + [0.0], high + [1.0]
         low, high = torch.tensor(low), torch.tensor(high)
@@ -298,6 +312,39 @@ class TimeLeft(_TdTransform):
         shape = (*observation_spec.shape, 1)
         observation_spec[self.out_keys[0]] = Bounded(
             0.0, 1.0, shape=shape, device=observation_spec.device
+        )
+        return observation_spec
+
+
+class BeliefStats(_TdTransform):
+    """Writes ``belief_stats`` (*B, 6m): each target's belief statistics, the multimodal
+    vector's ``belief_stats`` block (:class:`MultimodalObservation`), beside the image.
+
+    The image actor's option (``make_env("image", belief_stats=True)``): the summed image
+    shows the beliefs but not which target is which, nor each one's spread as a number. With
+    ``normalize`` (default) the mean and standard deviations are divided by L and the entropy by
+    ``log G^2``.
+    """
+
+    def __init__(self, area_size: float = 20.0, *, normalize: bool = True,
+                 out_key: str = "belief_stats"):  # fmt: skip
+        _check_area(area_size)
+        super().__init__(in_keys=["log_belief"], out_keys=[out_key])
+        self.area_size = float(area_size)
+        self.normalize = bool(normalize)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        stats = _belief_stats(next_tensordict["log_belief"], self.area_size, self.normalize)
+        next_tensordict.set(self.out_keys[0], stats)
+        return next_tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        m, G = observation_spec["log_belief"].shape[-3], observation_spec["log_belief"].shape[-1]
+        low, high = _belief_stats_bounds(m, G, self.area_size, self.normalize)
+        shape = (*observation_spec.shape, 6 * m)
+        low, high = torch.tensor(low).expand(shape), torch.tensor(high).expand(shape)
+        observation_spec[self.out_keys[0]] = Bounded(
+            low, high, shape=shape, device=observation_spec.device
         )
         return observation_spec
 
@@ -478,10 +525,10 @@ def observation_transforms(
 ) -> list:
     """The transforms that turn the env's beliefs into the policy's observation, in order:
     :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
-    ``time_feature``). :func:`make_env` appends them to the env; a deployed actor
-    (:func:`activeloc.checkpoint.load_actor`) applies them to a tensordict of beliefs. Every
-    option is required: the defaults are :func:`make_env`'s (a model's own are
-    :meth:`~activeloc.models.ModelSpec.observation_kwargs`)."""
+    ``time_feature``, :class:`BeliefStats` with ``belief_stats``). :func:`make_env` appends
+    them to the env; a deployed actor (:func:`activeloc.checkpoint.load_actor`) applies them to
+    a tensordict of beliefs. Every option is required: the defaults are :func:`make_env`'s (a
+    model's own are :meth:`~activeloc.models.ModelSpec.observation_kwargs`)."""
     if obs == "multimodal":
         return [
             MultimodalObservation(
@@ -497,6 +544,8 @@ def observation_transforms(
     parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
     if time_feature:
         parts.append(TimeLeft(max_steps))
+    if belief_stats:
+        parts.append(BeliefStats(area_size, normalize=normalize))
     return parts
 
 
@@ -521,16 +570,14 @@ def make_env(
     ``normalize``, ``bearing_encoding``, ``belief_stats`` and ``time_feature``); ``obs="image"``
     adds ``belief_image`` (:class:`BeliefImage`, with ``image_size``, ``image_dtype`` and
     ``antialias``) and the policy reads ``robot_position`` next to it, and with
-    ``time_feature=True`` also ``time_left`` (:class:`TimeLeft`); ``belief_stats`` is for the
-    multimodal vector only (the image already is the whole belief). ``pixels=True`` adds
+    ``time_feature=True`` also ``time_left`` (:class:`TimeLeft`), with ``belief_stats=True``
+    also ``belief_stats`` (:class:`BeliefStats`). ``pixels=True`` adds
     ``pixels`` (:class:`RenderPixels`, ``pixels_size``, ``pixels_show_truth``) for
     ``torchrl.record.VideoRecorder``. ``log_belief`` stays in the
     tensordict (it is the filter's state); see :func:`drop_log_belief`.
     """
     if obs not in OBS_KINDS:
         raise ValueError(f"obs must be one of {list(OBS_KINDS)}, got {obs!r}")
-    if belief_stats and obs != "multimodal":
-        raise ValueError("belief_stats is an option of obs='multimodal' (the image is the belief)")
     base = ActiveLocalizationEnv(**env_kwargs)
     p = base.params
     parts = observation_transforms(

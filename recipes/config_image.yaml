@@ -47,6 +47,9 @@ model:  # networks (activeloc.models.ModelSpec)
   robot_channel: false  # + a second image channel marking the robot's position (drawn by the encoder)
   shared_encoder: false  # true: one encoder (CNN + FC) for the actor and both critics, trained by
                          # the critic loss (DrQ-v2's scheme); each update ~2x cheaper
+  belief_stats: false  # true: + each target's belief mean, std (x, y), correlation and entropy
+                       # (6m numbers, the multimodal vector's) next to the position; the actor
+                       # then runs for this num_targets only
   heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
                   # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)

@@ -22,6 +22,8 @@ def test_there_are_experiments():
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_experiment_composes_and_validates(name, tmp_path):
     config_name = "config_distill" if name.startswith("distill_") else "config_multimodal"
+    if name.startswith("td3_image"):  # experiments of recipes/td3_image.py
+        config_name = "config_image"
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
         cfg = compose(config_name=config_name, overrides=[f"+experiment={name}"])
     if cfg.get("init_from"):  # a run another experiment makes: runs/learned/<experiment>_s<k>/...
@@ -35,6 +37,6 @@ def test_experiment_composes_and_validates(name, tmp_path):
         cfg = D.for_obs(cfg, obs)
         T.validate_config(cfg, obs, "distill")
     else:
-        T.validate_config(cfg, "multimodal")
+        T.validate_config(cfg, cfg.model.obs)
     spec = T.make_model_spec(cfg)  # the model fields agree with each other and the env
     assert spec.num_targets == cfg.env.num_targets

@@ -145,8 +145,33 @@ def test_image_time_feature_spec_values_and_key():
         "robot_position",
         "time_left",
     ]
-    with pytest.raises(ValueError, match="belief_stats is an option of obs='multimodal'"):
-        make_env("image", belief_stats=True, **TINY)
+
+
+def test_image_belief_stats_are_the_vectors_statistics_beside_the_image():
+    """``make_env("image", belief_stats=True)``: ``belief_stats`` holds the same numbers as the
+    multimodal vector's statistics block, and the image actor then has a fixed m."""
+    kw = dict(TINY, batch_size=(2,), seed=0)
+    env = make_env("image", image_size=8, belief_stats=True, time_feature=True, **kw)
+    check_env_specs(env)
+    td = env.rollout(4, break_when_any_done=False)
+    m, G = TINY["num_targets"], TINY["grid_size"]
+    per = td["next", "belief_stats"].unflatten(-1, (m, len(BELIEF_STATS)))  # (2, 4, m, 6)
+    lb = td["next", "log_belief"].numpy()
+    for b, t, j in np.ndindex(2, 4, m):  # the NumPy reference, normalized as the vector's block
+        mean, std, corr, ent = _numpy_stats(lb[b, t, j], 20.0)
+        want = np.concatenate([mean / 20, std / 20, [corr, ent / (2 * math.log(G))]])
+        np.testing.assert_allclose(per[b, t, j].numpy(), want, rtol=1e-4, atol=1e-5)
+    vec = MultimodalObservation(belief_stats=True)(td["next"].clone())["observation"]
+    torch.testing.assert_close(td["next", "belief_stats"], vec[..., 2 + 4 * m :])  # same block
+    spec = ModelSpec(obs="image", image_size=8, num_targets=m, belief_stats=True)
+    assert spec.obs_keys == ["belief_image", "robot_position", "belief_stats"]
+    assert not spec.any_num_targets and ModelSpec(obs="image").any_num_targets
+    torch.manual_seed(0)
+    actor = make_actor(spec)
+    obs = td["next"].select(*spec.obs_keys).clone()
+    a1 = actor(obs.clone())["action"]
+    obs["belief_stats"] = obs["belief_stats"].flip(-1)
+    assert not torch.allclose(actor(obs)["action"], a1)  # the statistics reach the head
 
 
 def test_model_spec_new_fields_default_to_the_old_layout_and_are_validated():
@@ -157,8 +182,8 @@ def test_model_spec_new_fields_default_to_the_old_layout_and_are_validated():
     assert spec.observation_size() == 2 + 4 * 3 and spec.obs_keys == ["observation"]
     both = ModelSpec(obs="multimodal", num_targets=3, belief_stats=True, time_feature=True)
     assert both.observation_size() == 2 + 10 * 3 + 1
-    with pytest.raises(ValueError, match="model.belief_stats must be false for obs='image'"):
-        ModelSpec(obs="image", belief_stats=True)
+    with pytest.raises(ValueError, match="model.belief_stats must be true or false"):
+        ModelSpec(obs="image", belief_stats=1)
     with pytest.raises(ValueError, match="model.time_feature must be true or false"):
         ModelSpec(obs="multimodal", time_feature="yes")
 
@@ -192,6 +217,10 @@ def test_image_networks_read_the_time_next_to_the_position():
         (
             {"obs": "image", "image_size": 8, "image_dtype": "float32", "time_feature": True},
             {"image_size": 8, "time_feature": True},
+        ),
+        (
+            {"obs": "image", "image_size": 8, "image_dtype": "float32", "belief_stats": True},
+            {"image_size": 8, "belief_stats": True},
         ),
     ],
 )

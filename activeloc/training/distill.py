@@ -115,11 +115,12 @@ def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
     """The config with the other observation's own model fields switched off.
 
     One distill config serves both observations, and its model fields of the other observation
-    are ignored; ``belief_stats`` and ``actor_net`` (multimodal: the image already is the whole
-    belief, and the target-sum actor splits the vector) and ``robot_channel`` (image) are the
-    fields a model spec of the other observation refuses, so they are reset here (to false, or
-    ``"mlp"``), in a copy, and the run's saved config says so. A resumed run keeps its own
-    config.
+    are ignored; ``actor_net`` (multimodal: the target-sum actor splits the vector),
+    ``robot_channel`` and ``shared_encoder`` (image) are fields a model spec of the other
+    observation refuses, and ``belief_stats`` (the distill config's ``true`` is meant for the
+    vector; the distilled image actor stays free of m) is the image's own option. They are
+    reset here (to false, or ``"mlp"``), in a copy, and the run's saved config says so. A
+    resumed run keeps its own config.
     """
     other = {k: off for k, (kind, off) in _OBS_ONLY.items() if kind != obs}
     if cfg.resume or all(OmegaConf.select(cfg, f"model.{k}", default=off) == off
@@ -290,6 +291,7 @@ _ACTOR_FIELDS = {
         "encoder_hidden",
         "sensor",
         "robot_channel",
+        "belief_stats",
     ),
     "multimodal": (
         "sensor",
@@ -309,9 +311,10 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
-    latent, sensor, robot channel; multimodal: sensor, ``num_targets``, normalization,
-    bearing encoding, ``belief_stats``, ``actor_net``, ``heading_bins``); an image actor, and
-    a ``target_sum`` one, may change ``num_targets``, as they run for any number.
+    latent, sensor, robot channel, ``belief_stats``; multimodal: sensor, ``num_targets``,
+    normalization, bearing encoding, ``belief_stats``, ``actor_net``, ``heading_bins``); an
+    image actor without ``belief_stats``, and a ``target_sum`` one, may change
+    ``num_targets``, as they run for any number.
     Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
     """

@@ -1,0 +1,8 @@
+# @package _global_
+# TD3 image (bearing m = 2, 64 x 64, the default config_image.yaml) whose actor and critics also
+# read each target's belief statistics next to the position (model.belief_stats, the numbers
+# that lifted the multimodal actor), with one shared encoder (model.shared_encoder).
+#   bash benchmarks/learned_rows.sh td3_image td3_image_stats 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  belief_stats: true
