@@ -117,6 +117,9 @@ class ModelSpec:
     # critic loss alone; the actor's head reads its features detached (as DrQ-v2 does). Files
     # without the field were all False (each network had its own encoder).
     shared_encoder: bool = False
+    # with shared_encoder: the encoder keeps its random initial weights, trained by no loss (the
+    # authors' code encodes the image with a random, never-trained network in the env)
+    frozen_encoder: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -144,13 +147,21 @@ class ModelSpec:
             fail("area_size", "a finite number > 0")
         if not isinstance(self.heading_scale, (int, float)) or not 1 <= self.heading_scale <= 4:
             fail("heading_scale", "a number in [1, 4]")
-        for name in ("belief_stats", "time_feature", "robot_channel", "shared_encoder"):
+        for name in (
+            "belief_stats",
+            "time_feature",
+            "robot_channel",
+            "shared_encoder",
+            "frozen_encoder",
+        ):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
         if self.robot_channel and self.obs != "image":
             fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
         if self.shared_encoder and self.obs != "image":
             fail("shared_encoder", "false for obs='multimodal' (the image nets have the encoder)")
+        if self.frozen_encoder and not self.shared_encoder:
+            fail("frozen_encoder", "false unless model.shared_encoder is true (one frozen encoder)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
             fail("max_steps", "an integer >= 1")
         if self.max_steps < 1:

@@ -47,6 +47,8 @@ model:  # networks (activeloc.models.ModelSpec)
   robot_channel: false  # + a second image channel marking the robot's position (drawn by the encoder)
   shared_encoder: false  # true: one encoder (CNN + FC) for the actor and both critics, trained by
                          # the critic loss (DrQ-v2's scheme); each update ~2x cheaper
+  frozen_encoder: false  # true (with shared_encoder): the encoder keeps its random initial
+                         # weights, as the authors' code (a random, never-trained network)
   belief_stats: false  # true: + each target's belief mean, std (x, y), correlation and entropy
                        # (6m numbers, the multimodal vector's) next to the position; the actor
                        # then runs for this num_targets only

@@ -430,6 +430,26 @@ def test_shared_encoder_state_reloads_into_fresh_objects_and_stays_shared():
     assert_states_close(loss, loss2, atol=1e-6)
 
 
+def test_frozen_encoder_keeps_its_initial_weights_while_the_heads_learn():
+    cfg, spec, actor, loss, _, optim = setup("image", {**SHARED, "frozen_encoder": True})
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    net = actor[0].module
+    start = {k: v.clone() for k, v in net.named_parameters()}
+    held = {id(p) for o in optim.values() for g in o.param_groups for p in g["params"]}
+    assert not any(id(p) in held for p in net.encoder.parameters())  # in neither Adam
+    td = shared_sample(spec)
+    for step in range(4):
+        update(td, step % 2 == 1)
+    for k, v in net.named_parameters():
+        assert torch.equal(v, start[k]) == k.startswith("encoder."), k
+        assert v.grad is None or not k.startswith("encoder."), k  # no gradient reached it
+    target = loss.target_actor_network_params.flatten_keys(".")  # and its target copy equals it
+    for k, v in net.encoder.named_parameters():
+        assert torch.equal(target[f"module.0.module.encoder.{k}"], v), k
+    with pytest.raises(ValueError, match="model.frozen_encoder must be false unless"):
+        ModelSpec(obs="image", frozen_encoder=True)
+
+
 def test_shared_encoder_is_refused_where_it_has_no_meaning():
     with pytest.raises(ValueError, match="model.shared_encoder must be false for obs='multimodal'"):
         ModelSpec(obs="multimodal", shared_encoder=True)

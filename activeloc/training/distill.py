@@ -108,6 +108,7 @@ _OBS_ONLY = {
     "actor_net": ("multimodal", "mlp"),
     "robot_channel": ("image", False),
     "shared_encoder": ("image", False),
+    "frozen_encoder": ("image", False),
 }
 
 
@@ -116,11 +117,11 @@ def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
 
     One distill config serves both observations, and its model fields of the other observation
     are ignored; ``actor_net`` (multimodal: the target-sum actor splits the vector),
-    ``robot_channel`` and ``shared_encoder`` (image) are fields a model spec of the other
-    observation refuses, and ``belief_stats`` (the distill config's ``true`` is meant for the
-    vector; the distilled image actor stays free of m) is the image's own option. They are
-    reset here (to false, or ``"mlp"``), in a copy, and the run's saved config says so. A
-    resumed run keeps its own config.
+    ``robot_channel``, ``shared_encoder`` and ``frozen_encoder`` (image) are fields a model spec
+    of the other observation refuses, and ``belief_stats`` (the distill config's ``true`` is
+    meant for the vector; the distilled image actor stays free of m) is the image's own option.
+    They are reset here (to false, or ``"mlp"``), in a copy, and the run's saved config says
+    so. A resumed run keeps its own config.
     """
     other = {k: off for k, (kind, off) in _OBS_ONLY.items() if kind != obs}
     if cfg.resume or all(OmegaConf.select(cfg, f"model.{k}", default=off) == off

@@ -216,8 +216,9 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Opt
 
     ``optim.fused`` (default false) uses Adam's fused kernel (one pass over all parameters)
     instead of torch's default multi-tensor loop; results agree to float rounding. With
-    ``model.shared_encoder`` the encoder's parameters (the actor's) belong to the critic's Adam,
-    and the actor's Adam holds its head alone (:class:`TD3Update`).
+    ``model.shared_encoder`` the encoder's parameters (the actor's) belong to the critic's Adam
+    (to neither with ``model.frozen_encoder``), and the actor's Adam holds its head alone
+    (:class:`TD3Update`).
     """
     o = cfg.optim
     fused = {"fused": True} if OmegaConf.select(cfg, "optim.fused", default=False) else {}
@@ -228,7 +229,8 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Opt
     if OmegaConf.select(cfg, "model.shared_encoder", default=False):
         encoder = [v for k, v in actor_named.items() if k.startswith(_ENCODER)]
         actor_params = [v for k, v in actor_named.items() if not k.startswith(_ENCODER)]
-        critic_params = encoder + critic_params
+        if not OmegaConf.select(cfg, "model.frozen_encoder", default=False):
+            critic_params = encoder + critic_params  # a frozen encoder is in neither Adam
     else:
         actor_params = list(actor_named.values())
     return {
@@ -288,7 +290,9 @@ class TD3Update:
     the observations' features, detached, so the actor loss trains the actor's head only. That
     is 2 encoder passes forward and 1 backward per update instead of 6.5 and 2.5 (the image
     update's cost). TorchRL's ``TD3Loss`` has no such update (its critic loss leaves shared
-    parameters alone), so this mode has no TorchRL reference path.
+    parameters alone), so this mode has no TorchRL reference path. With
+    ``model.frozen_encoder`` the encoder keeps its initial weights: it runs without gradient,
+    and no loss trains it.
     """
 
     def __init__(
@@ -345,6 +349,7 @@ class TD3Update:
             self.critic_head_params = _sub(self.critic_params, "head.")
             self.target_critic_head_params = _sub(self.target_critic_params, "head.")
             self.critic_step, self.actor_step = self.shared_critic_step, self.shared_actor_step
+            self.frozen = spec.frozen_encoder
         self._critic_step, self._actor_step = self.critic_step, self.actor_step
         if OmegaConf.select(cfg, "optim.compile", default=False):
             self._critic_step = torch.compile(self.critic_step, dynamic=False)
@@ -436,7 +441,8 @@ class TD3Update:
                 self.target_critic_head_params, next_state, next_action
             ).min(0)[0]
             target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
-        state = torch.func.functional_call(self.encoder_net, self.encoder_params, obs)
+        with torch.set_grad_enabled(not self.frozen):
+            state = torch.func.functional_call(self.encoder_net, self.encoder_params, obs)
         q = self._twin_q_heads(self.critic_head_params, state, action)
         q_loss = self._critic_loss(q, target, weight)
         opt = self.optim["critic"]

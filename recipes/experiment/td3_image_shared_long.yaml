@@ -1,0 +1,11 @@
+# @package _global_
+# td3_image_shared on twice the frames (48,000, the multimodal recipe's budget; the exploration
+# noise annealed over 40,000), at the default update ratio and batch: about the default's old
+# wall-clock with the cheaper shared-encoder update.
+#   bash benchmarks/learned_rows.sh td3_image td3_image_shared_long 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+collector:
+  total_frames: 48_000
+exploration:
+  annealing_frames: 40_000
