@@ -1,13 +1,14 @@
 # TD3 on the belief image ("TD3 image" of Engin & Isler): python recipes/td3_image.py [key=value ...]
 #
-# CPU default, sized for a 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64 grid
-# (cell 0.31; the env runs ~3x faster than at 200 x 200 and the image loses nothing at 32 px),
-# a 32 x 32 uint8 image and the small CNN (ResNet-34 costs ~40x more per update on a CPU).
-# Measured here (2 heavily shared cores, ~16 min with the final evaluation; 100 episodes, seed 0):
-# final error 1.09 mean / 0.58 median, against random 2.47 and greedy-local 0.14; lr 3e-4,
-# batch 128, 0.125 updates per frame gave 1.47 mean, and with heading_scale 1 the actor saturated
-# at a constant heading of -pi (3.0, worse than random).
-# Those figures are with heading: tanh; the default is now atan2 (docs/learning.md, TD3 section).
+# CPU default, sized for a 2-core machine in about PLAIN_MIN minutes: 2 targets, bearing, a 64 x 64
+# grid (cell 0.31; the env runs ~3x faster than at 200 x 200 and the image loses nothing at
+# 32 px), a 32 x 32 uint8 image, the small CNN (ResNet-34 costs ~40x more per update on a CPU),
+# one encoder for the actor and both critics (model.shared_encoder: 2x the frames/s of an
+# encoder per network) and a 16-d latent (the paper's 128 kept TD3 at 1.0-1.5 here).
+# Measured here (100 episodes, seed 0; docs/results.md, "Reading"): final error 0.406 / 0.381 /
+# 0.303 over seeds 0-2, mean 0.36 (15.5-16.6 min each with the evaluation, three jobs on the two
+# cores), against random 2.47 and greedy-local 0.14; on 24k frames 0.34 / 1.29 / 0.50; with the
+# 128-d latent 1.29 (shared encoder) and 1.31 (an encoder per network, 24k frames each).
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
 #   python recipes/td3_image.py --config-name config_image_paper
 
@@ -38,15 +39,17 @@ model:  # networks (activeloc.models.ModelSpec)
   image_size: 32  # S of the S x S belief image fed to the encoder
   image_dtype: uint8  # uint8 (4x smaller replay) or float32
   antialias: true  # antialiased resize, so a sharp peak never vanishes when G > S
-  latent_dim: 128  # c, the paper's latent size
+  latent_dim: 16  # c; the paper's 128 (config_image_paper.yaml) kept TD3 at 1.0-1.5 mean error
+                  # here, 16 learned to 0.30-0.41 (3 seeds, 48k frames; docs/results.md)
   encoder_hidden: [256, 256]  # hidden widths of the three FC layers from encoder to latent
   hidden: [256, 256]  # actor and critic MLP heads
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
   time_feature: true  # the remaining episode time (time_left) next to the robot position
   robot_channel: false  # + a second image channel marking the robot's position (drawn by the encoder)
-  shared_encoder: false  # true: one encoder (CNN + FC) for the actor and both critics, trained by
-                         # the critic loss (DrQ-v2's scheme); each update ~2x cheaper
+  shared_encoder: true  # one encoder (CNN + FC) for the actor and both critics, trained by the
+                        # critic loss (DrQ-v2's scheme): each update ~2.3x cheaper; false: an
+                        # encoder per network (the default before; as good, half as fast)
   frozen_encoder: false  # true (with shared_encoder): the encoder keeps its random initial
                          # weights, as the authors' code (a random, never-trained network)
   belief_stats: false  # true: + each target's belief mean, std (x, y), correlation and entropy
@@ -57,7 +60,7 @@ model:  # networks (activeloc.models.ModelSpec)
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)
 
 collector:
-  total_frames: 24_000  # env steps over all envs (a frame = one env step)
+  total_frames: 48_000  # env steps over all envs (a frame = one env step); 24k: 0.34-1.29 mean error
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
   kind: single  # single: one process; multi_sync: MultiSyncCollector; ray: RayCollector
@@ -96,7 +99,7 @@ optim:
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start
   final_scale: 0.3  # the std is annealed linearly to final_scale * std ...
-  annealing_frames: 20_000  # ... over this many frames
+  annealing_frames: 40_000  # ... over this many frames
 
 eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
   every_frames: 4_000  # evaluate the deterministic actor every this many frames

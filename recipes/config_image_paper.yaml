@@ -19,9 +19,13 @@ env:
 model:
   encoder: resnet34  # paper
   image_size: 64  # the design's default S
+  latent_dim: 128  # c, the paper's latent size (the CPU default: 16)
   heading: tanh  # the paper's actor (the CPU default: atan2 heading, time feature)
   heading_scale: 1.0  # pi tanh(u)
   time_feature: false
+  shared_encoder: false  # an encoder per network (the CPU default shares one); the authors'
+                         # code encodes with a random, never-trained network, which is
+                         # shared_encoder=true frozen_encoder=true
 
 collector:
   total_frames: 250_000  # ~5000 episodes of 50 steps (the authors trained 4000 x 60)

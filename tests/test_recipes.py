@@ -86,8 +86,8 @@ def run(args, cwd, env_extra=None):
         ),
         # the robot channel: the update, the checkpoint and the CLI's deployed actor read it
         ("td3_image.py", "config_image", [*IMAGE, "model.robot_channel=true"]),
-        # one encoder for the actor and both critics: its update, checkpoint and the CLI
-        ("td3_image.py", "config_image", [*IMAGE, "model.shared_encoder=true"]),
+        # an encoder per network (the default shares one): its update, checkpoint and the CLI
+        ("td3_image.py", "config_image", [*IMAGE, "model.shared_encoder=false"]),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )

@@ -4,4 +4,9 @@
 # td3_image_shared.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_separate 1
 model:
+  latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: false
+collector:  # the image default's budget when this ran (now 48k frames)
+  total_frames: 24_000
+exploration:
+  annealing_frames: 20_000

@@ -3,7 +3,12 @@
 # and twice the updates per frame (0.5, the multimodal recipe's ratio), 4x the samples per frame.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared_utd 0 checkpoint,random,greedy-local
 model:
+  latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true
 optim:
   batch_size: 128
   utd_ratio: 0.5
+collector:  # the image default's budget when this ran (now 48k frames)
+  total_frames: 24_000
+exploration:
+  annealing_frames: 20_000

@@ -4,5 +4,10 @@
 # that lifted the multimodal actor), with one shared encoder (model.shared_encoder).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_stats 0 checkpoint,random,greedy-local
 model:
+  latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true
   belief_stats: true
+collector:  # the image default's budget when this ran (now 48k frames)
+  total_frames: 24_000
+exploration:
+  annealing_frames: 20_000

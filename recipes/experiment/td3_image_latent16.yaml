@@ -1,0 +1,11 @@
+# @package _global_
+# td3_image_shared with a 16-d latent instead of the paper's 128 (model.latent_dim): fewer image
+# features beside the position and time for the critics to fit.
+#   bash benchmarks/learned_rows.sh td3_image td3_image_latent16 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  latent_dim: 16
+collector:  # the image default's budget when this ran (now 48k frames)
+  total_frames: 24_000
+exploration:
+  annealing_frames: 20_000

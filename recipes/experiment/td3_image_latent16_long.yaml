@@ -1,0 +1,11 @@
+# @package _global_
+# td3_image_latent16 on twice the frames (48,000, the multimodal recipe's budget; exploration
+# annealed over 40,000): the image default since (seed 3 is the plain python recipes/td3_image.py).
+#   bash benchmarks/learned_rows.sh td3_image td3_image_latent16_long 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  latent_dim: 16
+collector:
+  total_frames: 48_000
+exploration:
+  annealing_frames: 40_000

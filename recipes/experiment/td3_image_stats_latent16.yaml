@@ -1,0 +1,11 @@
+# @package _global_
+# td3_image_stats (shared encoder, belief statistics) with a 16-d latent (model.latent_dim).
+#   bash benchmarks/learned_rows.sh td3_image td3_image_stats_latent16 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  belief_stats: true
+  latent_dim: 16
+collector:  # the image default's budget when this ran (now 48k frames)
+  total_frames: 24_000
+exploration:
+  annealing_frames: 20_000
