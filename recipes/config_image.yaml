@@ -1,13 +1,13 @@
 # TD3 on the belief image ("TD3 image" of Engin & Isler): python recipes/td3_image.py [key=value ...]
 #
-# CPU default, sized for a 2-core machine in about PLAIN_MIN minutes: 2 targets, bearing, a 64 x 64
+# CPU default, sized for a 2-core machine in about 10 minutes: 2 targets, bearing, a 64 x 64
 # grid (cell 0.31; the env runs ~3x faster than at 200 x 200 and the image loses nothing at
 # 32 px), a 32 x 32 uint8 image, the small CNN (ResNet-34 costs ~40x more per update on a CPU),
 # one encoder for the actor and both critics (model.shared_encoder: 2x the frames/s of an
 # encoder per network) and a 16-d latent (the paper's 128 kept TD3 at 1.0-1.5 here).
 # Measured here (100 episodes, seed 0; docs/results.md, "Reading"): final error 0.406 / 0.381 /
-# 0.303 over seeds 0-2, mean 0.36 (15.5-16.6 min each with the evaluation, three jobs on the two
-# cores), against random 2.47 and greedy-local 0.14; on 24k frames 0.34 / 1.29 / 0.50; with the
+# 0.303 / 0.347 over seeds 0-3, mean 0.36 (seed 3: the plain command, 10 min with its final
+# evaluation, alone on the machine), against random 2.47 and greedy-local 0.14; on 24k frames 0.34 / 1.29 / 0.50; with the
 # 128-d latent 1.29 (shared encoder) and 1.31 (an encoder per network, 24k frames each).
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
 #   python recipes/td3_image.py --config-name config_image_paper
