@@ -338,7 +338,7 @@ class TD3Update:
         self.gamma = float(o.gamma)
         self.loss_function = o.loss_function
         self.tau = 1.0 - float(o.target_update_polyak)
-        self.shared = spec.shared_encoder
+        self.shared, self.frozen = spec.shared_encoder, spec.frozen_encoder
         if self.shared:
             self.encoder_net = self.actor_net.encoder
             self.actor_head, self.critic_head = self.actor_net.head, self.critic_net.head
@@ -348,8 +348,6 @@ class TD3Update:
             self.target_actor_head_params = _sub(self.target_actor_params, "head.")
             self.critic_head_params = _sub(self.critic_params, "head.")
             self.target_critic_head_params = _sub(self.target_critic_params, "head.")
-            self.critic_step, self.actor_step = self.shared_critic_step, self.shared_actor_step
-            self.frozen = spec.frozen_encoder
         self._critic_step, self._actor_step = self.critic_step, self.actor_step
         if OmegaConf.select(cfg, "optim.compile", default=False):
             self._critic_step = torch.compile(self.critic_step, dynamic=False)
@@ -397,79 +395,69 @@ class TD3Update:
         fn = {"l2": F.mse_loss, "l1": F.l1_loss, "smooth_l1": F.smooth_l1_loss}[self.loss_function]
         return fn(pred, target, reduction="none")
 
-    # -- the two steps (compiled as a whole when optim.compile is set)
-    def critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
-        """The twin-critic step; returns the loss and each sample's ``|Q - target|`` (the larger
-        critic's), the priorities of prioritized replay. ``weight`` (the sample's
-        ``priority_weight``) makes the loss TorchRL's weighted mean ``sum(w l) / sum(w)``."""
-        noise = (torch.randn_like(action) * self.policy_noise).clamp(
-            -self.noise_clip, self.noise_clip
-        )
-        with torch.no_grad():
-            next_action = (self._action(self.target_actor_params, next_obs) + noise).clamp(
-                -self.max_action, self.max_action
-            )
-            next_q = self._twin_q(self.target_critic_params, next_obs, next_action).min(0)[0]
-            target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
-        q = self._twin_q(self.critic_params, obs, action)
-        q_loss = self._critic_loss(q, target, weight)
-        opt = self.optim["critic"]
-        opt.zero_grad(set_to_none=True)
-        q_loss.backward()
-        opt.step()
-        return q_loss.detach(), (q.detach() - target).abs().amax(0)
-
-    def _critic_loss(self, q, target, weight):
-        per_sample = self._distance(q, target.expand_as(q)).sum(0)
-        if weight is None:
-            return per_sample.mean()
-        weight = weight.reshape(per_sample.shape)
-        return (per_sample * weight).sum() / weight.sum()
-
-    def shared_critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
-        """:meth:`critic_step` with one encoder; also returns the observations' features
-        (detached) for :meth:`shared_actor_step`."""
-        noise = (torch.randn_like(action) * self.policy_noise).clamp(
-            -self.noise_clip, self.noise_clip
-        )
-        with torch.no_grad():
+    def _next_q(self, next_obs, noise) -> torch.Tensor:
+        """min over the twin target critics at the target actor's smoothed action (no grad);
+        with a shared encoder the next observations are encoded once, by the target encoder."""
+        if self.shared:
             call = torch.func.functional_call
-            next_state = call(self.encoder_net, self.target_encoder_params, next_obs)
-            next_out = call(self.actor_head, self.target_actor_head_params, (next_state,))
-            next_action = (self._heading(next_out) + noise).clamp(-self.max_action, self.max_action)
-            next_q = self._twin_q_heads(
-                self.target_critic_head_params, next_state, next_action
-            ).min(0)[0]
-            target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
+            state = call(self.encoder_net, self.target_encoder_params, next_obs)
+            out = call(self.actor_head, self.target_actor_head_params, (state,))
+            action = (self._heading(out) + noise).clamp(-self.max_action, self.max_action)
+            return self._twin_q_heads(self.target_critic_head_params, state, action).min(0)[0]
+        action = (self._action(self.target_actor_params, next_obs) + noise).clamp(
+            -self.max_action, self.max_action
+        )
+        return self._twin_q(self.target_critic_params, next_obs, action).min(0)[0]
+
+    def _q(self, obs, action) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """(2, *B) values of the online critics and, with a shared encoder, the observations'
+        features (encoded once, with the gradient the critic loss gives the encoder unless it is
+        frozen), which the actor step then reads detached; None otherwise."""
+        if not self.shared:
+            return self._twin_q(self.critic_params, obs, action), None
         with torch.set_grad_enabled(not self.frozen):
             state = torch.func.functional_call(self.encoder_net, self.encoder_params, obs)
-        q = self._twin_q_heads(self.critic_head_params, state, action)
-        q_loss = self._critic_loss(q, target, weight)
+        return self._twin_q_heads(self.critic_head_params, state, action), state.detach()
+
+    # -- the two steps (compiled as a whole when optim.compile is set)
+    def critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
+        """The twin-critic step; returns the loss, each sample's ``|Q - target|`` (the larger
+        critic's), the priorities of prioritized replay, and the observations' features with a
+        shared encoder (else None). ``weight`` (the sample's ``priority_weight``) makes the loss
+        TorchRL's weighted mean ``sum(w l) / sum(w)``."""
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        with torch.no_grad():
+            next_q = self._next_q(next_obs, noise)
+            target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q
+        q, state = self._q(obs, action)
+        per_sample = self._distance(q, target.expand_as(q)).sum(0)
+        if weight is None:
+            q_loss = per_sample.mean()
+        else:
+            weight = weight.reshape(per_sample.shape)
+            q_loss = (per_sample * weight).sum() / weight.sum()
         opt = self.optim["critic"]
         opt.zero_grad(set_to_none=True)
         q_loss.backward()
         opt.step()
-        return q_loss.detach(), (q.detach() - target).abs().amax(0), state.detach()
+        return q_loss.detach(), (q.detach() - target).abs().amax(0), state
 
-    def shared_actor_step(self, obs, state) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """:meth:`actor_step` on the features ``state`` of :meth:`shared_critic_step` (the
-        encoder before that step's update, as DrQ-v2 encodes once per update)."""
-        critic = {k: v.detach() for k, v in self.critic_head_params.items()}
-        out = torch.func.functional_call(self.actor_head, self.actor_head_params, (state,))
-        action = self._heading(out)
-        q = self._twin_q_heads(critic, state, action)[0]
-        return self._finish_actor_step(obs, action, q)
-
-    def actor_step(self, obs) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def actor_step(self, obs, state=None) -> tuple[torch.Tensor, torch.Tensor | None]:
         """The actor step and the soft target update; returns the actor loss and, with an
-        anchor, the mean ``1 - cos`` between the actor's and the anchor's headings."""
-        critic = {k: v.detach() for k, v in self.critic_params.items()}
-        action = self._action(self.actor_params, obs)
-        q = self._twin_q(critic, obs, action)[0]
-        return self._finish_actor_step(obs, action, q)
-
-    def _finish_actor_step(self, obs, action, q):
-        """The actor loss on ``q`` = Q1(obs, actor(obs)), its step and the target update."""
+        anchor, the mean ``1 - cos`` between the actor's and the anchor's headings. With a
+        shared encoder the actor's head reads ``state``, the features of :meth:`critic_step`
+        (the encoder before that step's update, as DrQ-v2 encodes once per update)."""
+        if self.shared:
+            critic = {k: v.detach() for k, v in self.critic_head_params.items()}
+            out = torch.func.functional_call(self.actor_head, self.actor_head_params, (state,))
+            action = self._heading(out)
+            q = self._twin_q_heads(critic, state, action)[0]
+        else:
+            critic = {k: v.detach() for k, v in self.critic_params.items()}
+            action = self._action(self.actor_params, obs)
+            q = self._twin_q(critic, obs, action)[0]
         a_loss = -q.mean()
         away = None
         if self.anchor_params is not None:
@@ -481,8 +469,7 @@ class TD3Update:
         opt.zero_grad(set_to_none=True)
         a_loss.backward()
         opt.step()
-        with torch.no_grad():
-            torch._foreach_lerp_(self._targets, self._sources, self.tau)
+        self.target_step()
         return a_loss.detach(), None if away is None else away.detach()
 
     def target_step(self) -> None:
@@ -493,7 +480,7 @@ class TD3Update:
     def __call__(self, sample, update_actor: bool, train_actor: bool = True) -> dict:
         obs = tuple(sample[k] for k in self.obs_keys)
         next_obs = tuple(sample["next", k] for k in self.obs_keys)
-        q_loss, td_error, *state = self._critic_step(
+        q_loss, td_error, state = self._critic_step(
             obs,
             sample["action"],
             sample["next", "reward"],
@@ -503,7 +490,7 @@ class TD3Update:
         )
         out = {"train/q_loss": q_loss, "td_error": td_error}
         if update_actor and train_actor:
-            out["train/actor_loss"], away = self._actor_step(obs, *state)
+            out["train/actor_loss"], away = self._actor_step(obs, state)
             if away is not None:
                 out["train/anchor_heading_loss"] = away
         elif update_actor:  # critic warm-up (optim.actor_frozen_frames): targets move, actor not
