@@ -31,7 +31,7 @@ from activeloc import training as T
 from activeloc.models import make_actor, make_critic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from update_speed import CONFIGS, RECIPES  # noqa: E402
+from update_speed import CONFIGS, RECIPES, SEPARATE  # noqa: E402
 
 PHASES = ("collect", "extend", "sample", "update", "other")
 
@@ -44,7 +44,7 @@ def make_update(impl, cfg, spec, loss, target_updater, optim):
 
 def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
-    over = [*overrides]
+    over = [*SEPARATE[obs], *overrides]  # an encoder per network unless ours+shared
     if impl == "torchrl":
         over += ["optim.fused=false", "optim.compile=false"]
     elif impl == "ours+compile":

@@ -43,11 +43,16 @@ from activeloc.sensors import wrap_angle
 
 RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 CONFIGS = {"multimodal": "config_multimodal.yaml", "image": "config_image.yaml"}
+# Every variant but ours+shared times an encoder per network (TorchRL's path and the plain
+# reference have no shared-encoder update), whatever the image config's default.
+SEPARATE = {"multimodal": [], "image": ["model.shared_encoder=false"]}
 
 
 def load_cfg(obs: str, batch: int, overrides=()) -> OmegaConf:
+    """The recipe's config with the batch, an encoder per network, then ``overrides``."""
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
-    cfg.merge_with(OmegaConf.from_dotlist([f"optim.batch_size={batch}", *overrides]))
+    over = [f"optim.batch_size={batch}", *SEPARATE[obs], *overrides]
+    cfg.merge_with(OmegaConf.from_dotlist(over))
     return cfg
 
 
