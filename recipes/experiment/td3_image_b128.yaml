@@ -1,0 +1,13 @@
+# @package _global_
+# The image default (16-d shared latent, 48,000 frames) with batch 128 (the default: 64) at the
+# default 0.25 updates per frame: twice the samples per update, the same number of updates.
+#   bash benchmarks/learned_rows.sh td3_image td3_image_b128 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  latent_dim: 16
+collector:
+  total_frames: 48_000
+exploration:
+  annealing_frames: 40_000
+optim:
+  batch_size: 128
