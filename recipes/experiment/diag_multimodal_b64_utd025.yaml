@@ -1,0 +1,8 @@
+# @package _global_
+# Diagnostic: the default td3_multimodal.py run with the image recipe's learning budget (batch
+# 64, 0.25 updates per frame, a quarter of the samples trained): is the gap between the two
+# TD3 recipes the budget or what the actor sees?
+#   bash benchmarks/learned_rows.sh td3_multimodal diag_multimodal_b64_utd025 0 checkpoint,random,greedy-local
+optim:
+  batch_size: 64
+  utd_ratio: 0.25
