@@ -128,7 +128,8 @@ class DeployedActor(TensorDictModuleBase):
     """A trained actor that computes its own observation from the base env's keys.
 
     Reads the base env's keys the observation needs (``robot_position``, ``measurement``,
-    ``target_estimate``, ``log_belief``, and ``episode_step`` for the time feature; never
+    ``target_estimate`` (also the image actor's with ``spec.estimates``), ``log_belief``, and
+    ``episode_step`` for the time feature; never
     ``target_position``), applies the observation transforms the actor was trained with
     (:class:`~activeloc.transforms.BeliefImage` and, with ``spec.time_feature``,
     :class:`~activeloc.transforms.TimeLeft`, or
@@ -148,7 +149,9 @@ class DeployedActor(TensorDictModuleBase):
             spec.obs, spec.sensor, spec.area_size, spec.max_steps, **spec.observation_kwargs()
         )
         self.observe = Compose(*parts)
-        self.in_keys = list(dict.fromkeys(k for t in parts for k in t.in_keys))
+        made = {k for t in parts for k in t.out_keys}
+        raw = [k for k in spec.obs_keys if k not in made]  # read as the env writes them
+        self.in_keys = list(dict.fromkeys([*(k for t in parts for k in t.in_keys), *raw]))
         self.out_keys = ["action"]
         self.actor = actor
 

@@ -120,6 +120,10 @@ class ModelSpec:
     # with shared_encoder: the encoder keeps its random initial weights, trained by no loss (the
     # authors' code encodes the image with a random, never-trained network in the env)
     frozen_encoder: bool = False
+    # image: + the filter's target estimates (``target_estimate``, the argmax cells, m x 2, / L)
+    # next to the position, as the authors' image state has them (their ``augment_state``); an
+    # image actor then has a fixed m. Files without the field were all False.
+    estimates: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -153,6 +157,7 @@ class ModelSpec:
             "robot_channel",
             "shared_encoder",
             "frozen_encoder",
+            "estimates",
         ):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
@@ -160,6 +165,8 @@ class ModelSpec:
             fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
         if self.shared_encoder and self.obs != "image":
             fail("shared_encoder", "false for obs='multimodal' (the image nets have the encoder)")
+        if self.estimates and self.obs != "image":
+            fail("estimates", "false for obs='multimodal' (its vector holds the estimates)")
         if self.frozen_encoder and not self.shared_encoder:
             fail("frozen_encoder", "false unless model.shared_encoder is true (one frozen encoder)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
@@ -189,6 +196,7 @@ class ModelSpec:
             "robot_position",
             *(["time_left"] if self.time_feature else []),
             *(["belief_stats"] if self.belief_stats else []),
+            *(["target_estimate"] if self.estimates else []),
         ]
 
     def observation_kwargs(self) -> dict:
@@ -207,9 +215,10 @@ class ModelSpec:
     @property
     def any_num_targets(self) -> bool:
         """Whether the actor runs for any ``num_targets``: the image actor without
-        ``belief_stats`` (its input has one size for any m) and the target-sum one (it reads m
-        from the vector's width)."""
-        return (self.obs == "image" and not self.belief_stats) or self.actor_net == "target_sum"
+        ``belief_stats`` and ``estimates`` (its input has one size for any m) and the target-sum
+        one (it reads m from the vector's width)."""
+        fixed_image = self.belief_stats or self.estimates
+        return (self.obs == "image" and not fixed_image) or self.actor_net == "target_sum"
 
     def target_blocks(self) -> tuple[int, ...]:
         """Widths of the multimodal vector's per-target blocks, in order, each block holding
@@ -345,7 +354,8 @@ class ImageStateEncoder(nn.Module):
     """(image (*B, 1, S, S), position (*B, 2)) -> state (*B, 2 + c): the paper's (p_t, l_t).
 
     With ``spec.time_feature`` a third input, ``time_left`` (*B, 1), sits next to the position:
-    (*B, 3 + c); with ``spec.belief_stats`` the next, ``belief_stats`` (*B, 6m), too. With
+    (*B, 3 + c); with ``spec.belief_stats`` the next, ``belief_stats`` (*B, 6m), too; with
+    ``spec.estimates`` the last, ``target_estimate`` (*B, m, 2), fed flattened as q / L. With
     ``spec.robot_channel`` the trunk reads (image, :func:`robot_image`) as two channels: the
     position then also reaches the convolutions, in the beliefs' own frame.
     """
@@ -372,10 +382,16 @@ class ImageStateEncoder(nn.Module):
         )
         self.area_size = spec.area_size
         stats = 6 * spec.num_targets if spec.belief_stats else 0
-        self.out_features = 2 + int(spec.time_feature) + stats + spec.latent_dim
+        self.estimates = spec.estimates
+        est = 2 * spec.num_targets if spec.estimates else 0
+        self.out_features = 2 + int(spec.time_feature) + stats + est + spec.latent_dim
 
     def forward(self, image: torch.Tensor, position: torch.Tensor, *extra) -> torch.Tensor:
-        """``extra``: ``time_left`` and / or ``belief_stats``, as ``spec.obs_keys`` lists them."""
+        """``extra``: ``time_left``, ``belief_stats`` and / or ``target_estimate``, as
+        ``spec.obs_keys`` lists them."""
+        if self.estimates:
+            *extra, est = extra
+            extra = (*extra, est.flatten(-2) / self.area_size)
         x, lead = _flat_images(image)
         if self.robot_channel:
             spot = robot_image(position.reshape(-1, 2), self.area_size, x.shape[-1])
