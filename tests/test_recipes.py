@@ -84,8 +84,13 @@ def run(args, cwd, env_extra=None):
             "config_image",
             [*IMAGE, "logger.backends=[wandb,csv]", "logger.episode_figures=true"],
         ),
-        # the robot channel: the update, the checkpoint and the CLI's deployed actor read it
-        ("td3_image.py", "config_image", [*IMAGE, "model.robot_channel=true"]),
+        # the robot channel and the estimates: the update, the checkpoint and the CLI's deployed
+        # actor read them
+        (
+            "td3_image.py",
+            "config_image",
+            [*IMAGE, "model.robot_channel=true", "model.estimates=true"],
+        ),
         # an encoder per network (the default shares one): its update, checkpoint and the CLI
         ("td3_image.py", "config_image", [*IMAGE, "model.shared_encoder=false"]),
         ("td3_multimodal.py", "config_multimodal", []),

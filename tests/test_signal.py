@@ -174,6 +174,36 @@ def test_image_belief_stats_are_the_vectors_statistics_beside_the_image():
     assert not torch.allclose(actor(obs)["action"], a1)  # the statistics reach the head
 
 
+def test_image_estimates_sit_beside_the_position_and_reach_both_networks():
+    """``model.estimates``: the image networks read ``target_estimate`` (the env's own key)
+    as q / L next to the position; such an actor has a fixed m and a deployed one reads it."""
+    m = TINY["num_targets"]
+    env = make_env("image", image_size=8, time_feature=True, **dict(TINY, batch_size=(2,), seed=0))
+    td = env.rollout(3, break_when_any_done=False)["next"]
+    spec = ModelSpec(obs="image", image_size=8, num_targets=m, time_feature=True, estimates=True)
+    assert spec.obs_keys == ["belief_image", "robot_position", "time_left", "target_estimate"]
+    assert not spec.any_num_targets
+    torch.manual_seed(0)
+    actor = make_actor(spec)
+    critic = make_critic(spec)
+    obs = td.select(*spec.obs_keys).clone()
+    state = actor.module[0].module.encoder(*(obs[k] for k in spec.obs_keys))
+    est = state[..., 3 : 3 + 2 * m]  # after the position and the time, before the latent
+    torch.testing.assert_close(est, obs["target_estimate"].flatten(-2) / 20.0)
+    a1 = actor(obs.clone())["action"]
+    q1 = critic(actor(obs.clone()))["state_action_value"]
+    moved = obs.clone()
+    moved["target_estimate"] = 20.0 - moved["target_estimate"]
+    assert not torch.allclose(actor(moved.clone())["action"], a1)  # the estimates reach the head
+    moved["action"] = a1
+    assert not torch.allclose(critic(moved)["state_action_value"], q1)
+    with pytest.raises(ValueError, match="model.estimates must be false for obs='multimodal'"):
+        ModelSpec(obs="multimodal", estimates=True)
+    with pytest.raises(ValueError, match="model.estimates must be true or false"):
+        ModelSpec(obs="image", estimates=1)
+    assert "target_estimate" in DeployedActor(spec, actor).in_keys
+
+
 def test_model_spec_new_fields_default_to_the_old_layout_and_are_validated():
     old = ModelSpec(obs="multimodal", num_targets=3).to_dict()
     for key in ("belief_stats", "time_feature", "max_steps"):
