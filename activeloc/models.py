@@ -124,6 +124,11 @@ class ModelSpec:
     # next to the position, as the authors' image state has them (their ``augment_state``); an
     # image actor then has a fixed m. Files without the field were all False.
     estimates: bool = False
+    # image: the networks read the multimodal vector (``observation``: position, measurements,
+    # estimates, and with belief_stats / time_feature their parts, scaled by ``normalize``)
+    # beside the image latent, in place of robot_position / time_left / belief_stats; an image
+    # actor then has a fixed m. Files without the field were all False.
+    vector: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
@@ -158,6 +163,7 @@ class ModelSpec:
             "shared_encoder",
             "frozen_encoder",
             "estimates",
+            "vector",
         ):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
@@ -167,6 +173,11 @@ class ModelSpec:
             fail("shared_encoder", "false for obs='multimodal' (the image nets have the encoder)")
         if self.estimates and self.obs != "image":
             fail("estimates", "false for obs='multimodal' (its vector holds the estimates)")
+        if self.vector and self.obs != "image":
+            fail("vector", "false for obs='multimodal' (it is the image networks' option)")
+        if self.vector and (self.estimates or self.robot_channel):
+            fail("vector", "false with model.estimates or model.robot_channel (the vector holds "
+                 "the estimates, and the robot channel reads the raw position)")  # fmt: skip
         if self.frozen_encoder and not self.shared_encoder:
             fail("frozen_encoder", "false unless model.shared_encoder is true (one frozen encoder)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
@@ -191,6 +202,8 @@ class ModelSpec:
         """The tensordict keys the actor reads (the critic reads these plus ``action``)."""
         if self.obs == "multimodal":
             return ["observation"]
+        if self.vector:
+            return ["belief_image", "observation"]
         return [
             "belief_image",
             "robot_position",
@@ -210,14 +223,15 @@ class ModelSpec:
             bearing_encoding=self.bearing_encoding,
             belief_stats=self.belief_stats,
             time_feature=self.time_feature,
+            vector=self.vector,
         )
 
     @property
     def any_num_targets(self) -> bool:
         """Whether the actor runs for any ``num_targets``: the image actor without
-        ``belief_stats`` and ``estimates`` (its input has one size for any m) and the target-sum
-        one (it reads m from the vector's width)."""
-        fixed_image = self.belief_stats or self.estimates
+        ``belief_stats``, ``estimates`` and ``vector`` (its input has one size for any m) and
+        the target-sum one (it reads m from the vector's width)."""
+        fixed_image = self.belief_stats or self.estimates or self.vector
         return (self.obs == "image" and not fixed_image) or self.actor_net == "target_sum"
 
     def target_blocks(self) -> tuple[int, ...]:
@@ -356,6 +370,8 @@ class ImageStateEncoder(nn.Module):
     With ``spec.time_feature`` a third input, ``time_left`` (*B, 1), sits next to the position:
     (*B, 3 + c); with ``spec.belief_stats`` the next, ``belief_stats`` (*B, 6m), too; with
     ``spec.estimates`` the last, ``target_estimate`` (*B, m, 2), fed flattened as q / L. With
+    ``spec.vector`` the second input is the multimodal vector ``observation`` (*B, D) instead,
+    and the state is (vector, latent): (*B, D + c). With
     ``spec.robot_channel`` the trunk reads (image, :func:`robot_image`) as two channels: the
     position then also reaches the convolutions, in the beliefs' own frame.
     """
@@ -385,6 +401,9 @@ class ImageStateEncoder(nn.Module):
         self.estimates = spec.estimates
         est = 2 * spec.num_targets if spec.estimates else 0
         self.out_features = 2 + int(spec.time_feature) + stats + est + spec.latent_dim
+        self.vector = spec.vector
+        if spec.vector:
+            self.out_features = spec.observation_size() + spec.latent_dim
 
     def forward(self, image: torch.Tensor, position: torch.Tensor, *extra) -> torch.Tensor:
         """``extra``: ``time_left``, ``belief_stats`` and / or ``target_estimate``, as
@@ -397,6 +416,8 @@ class ImageStateEncoder(nn.Module):
             spot = robot_image(position.reshape(-1, 2), self.area_size, x.shape[-1])
             x = torch.cat((x, spot), -3)
         latent = self.fc(self.trunk(x)).reshape(*lead, -1)  # (*B, c)
+        if self.vector:  # ``position`` is the multimodal vector, already scaled
+            return torch.cat((position, latent), -1)
         return torch.cat((position / self.area_size, *extra, latent), -1)
 
 

@@ -522,15 +522,21 @@ def observation_transforms(
     bearing_encoding: str,
     belief_stats: bool,
     time_feature: bool,
+    vector: bool = False,
 ) -> list:
     """The transforms that turn the env's beliefs into the policy's observation, in order:
     :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
-    ``time_feature``, :class:`BeliefStats` with ``belief_stats``). :func:`make_env` appends
+    ``time_feature``, :class:`BeliefStats` with ``belief_stats``; with ``vector``,
+    :class:`MultimodalObservation` with those options instead of both). :func:`make_env` appends
     them to the env; a deployed actor (:func:`activeloc.checkpoint.load_actor`) applies them to
     a tensordict of beliefs. Every option is required: the defaults are :func:`make_env`'s (a
     model's own are :meth:`~activeloc.models.ModelSpec.observation_kwargs`)."""
-    if obs == "multimodal":
+    if vector and obs != "image":
+        raise ValueError(f"vector=True adds the multimodal vector to obs='image', got obs={obs!r}")
+    if obs == "multimodal" or vector:
+        image = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)] if vector else []
         return [
+            *image,
             MultimodalObservation(
                 sensor,
                 area_size,
@@ -539,7 +545,7 @@ def observation_transforms(
                 belief_stats=belief_stats,
                 time_feature=time_feature,
                 max_steps=max_steps,
-            )
+            ),
         ]
     parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
     if time_feature:
@@ -559,6 +565,7 @@ def make_env(
     bearing_encoding: str = "cossin",
     belief_stats: bool = False,
     time_feature: bool = False,
+    vector: bool = False,
     pixels: bool = False,
     pixels_size=128,
     pixels_show_truth: bool = False,
@@ -571,7 +578,8 @@ def make_env(
     adds ``belief_image`` (:class:`BeliefImage`, with ``image_size``, ``image_dtype`` and
     ``antialias``) and the policy reads ``robot_position`` next to it, and with
     ``time_feature=True`` also ``time_left`` (:class:`TimeLeft`), with ``belief_stats=True``
-    also ``belief_stats`` (:class:`BeliefStats`). ``pixels=True`` adds
+    also ``belief_stats`` (:class:`BeliefStats`); with ``vector=True`` the image comes with the
+    multimodal ``observation`` (those options go into it) instead. ``pixels=True`` adds
     ``pixels`` (:class:`RenderPixels`, ``pixels_size``, ``pixels_show_truth``) for
     ``torchrl.record.VideoRecorder``. ``log_belief`` stays in the
     tensordict (it is the filter's state); see :func:`drop_log_belief`.
@@ -592,6 +600,7 @@ def make_env(
         bearing_encoding=bearing_encoding,
         belief_stats=belief_stats,
         time_feature=time_feature,
+        vector=vector,
     )
     if pixels:
         parts.append(RenderPixels(p.area_size, pixels_size, show_truth=pixels_show_truth))

@@ -57,6 +57,8 @@ model:  # networks (activeloc.models.ModelSpec)
                        # then runs for this num_targets only
   estimates: false  # true: + the filter's target estimates (m x 2, / L) next to the position, as
                     # the authors' image state has them; the actor then runs for this m only
+  vector: false  # true: the networks read the multimodal vector (position, measurements,
+                 # estimates, and the statistics / time when set) beside the latent; fixed m
   heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
                   # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)

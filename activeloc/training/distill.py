@@ -110,6 +110,7 @@ _OBS_ONLY = {
     "shared_encoder": ("image", False),
     "frozen_encoder": ("image", False),
     "estimates": ("image", False),
+    "vector": ("image", False),
 }
 
 
@@ -118,10 +119,10 @@ def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
 
     One distill config serves both observations, and its model fields of the other observation
     are ignored; ``actor_net`` (multimodal: the target-sum actor splits the vector),
-    ``robot_channel``, ``shared_encoder``, ``frozen_encoder`` and ``estimates`` (image) are
-    fields a model spec of the other observation refuses, and ``belief_stats`` (the distill
-    config's ``true`` is meant for the vector; the distilled image actor stays free of m) is
-    the image's own option.
+    ``robot_channel``, ``shared_encoder``, ``frozen_encoder``, ``estimates`` and ``vector``
+    (image) are fields a model spec of the other observation refuses, and ``belief_stats``
+    (the distill config's ``true`` is meant for the vector; the distilled image actor stays
+    free of m) is the image's own option.
     They are reset here (to false, or ``"mlp"``), in a copy, and the run's saved config says
     so. A resumed run keeps its own config.
     """
