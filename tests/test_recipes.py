@@ -91,8 +91,13 @@ def run(args, cwd, env_extra=None):
             "config_image",
             [*IMAGE, "model.robot_channel=true", "model.estimates=true"],
         ),
-        # an encoder per network (the default shares one): its update, checkpoint and the CLI
-        ("td3_image.py", "config_image", [*IMAGE, "model.shared_encoder=false"]),
+        # an encoder per network (the default shares one), with the vector beside the image:
+        # its update, checkpoint and the CLI
+        (
+            "td3_image.py",
+            "config_image",
+            [*IMAGE, "model.shared_encoder=false", "model.vector=true"],
+        ),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )

@@ -204,6 +204,49 @@ def test_image_estimates_sit_beside_the_position_and_reach_both_networks():
     assert "target_estimate" in DeployedActor(spec, actor).in_keys
 
 
+def test_image_vector_puts_the_multimodal_vector_beside_the_latent():
+    """``model.vector``: the image env also writes the multimodal ``observation`` (with the
+    statistics and the time inside it), the networks read (vector, latent), m is fixed."""
+    m = TINY["num_targets"]
+    spec = ModelSpec(
+        obs="image",
+        image_size=8,
+        num_targets=m,
+        vector=True,
+        belief_stats=True,
+        time_feature=True,
+        latent_dim=4,
+    )
+    assert spec.obs_keys == ["belief_image", "observation"] and not spec.any_num_targets
+    env = make_env("image", **spec.observation_kwargs(), **dict(TINY, batch_size=(2,), seed=0))
+    check_env_specs(env)
+    td = env.rollout(3, break_when_any_done=False)["next"]
+    assert "time_left" not in td.keys() and "belief_stats" not in td.keys()
+    want = MultimodalObservation(belief_stats=True, time_feature=True, max_steps=TINY["max_steps"])
+    torch.testing.assert_close(td["observation"], want(td.clone())["observation"])
+    assert td["observation"].shape[-1] == spec.observation_size()
+    torch.manual_seed(0)
+    actor, critic = make_actor(spec), make_critic(spec)
+    obs = td.select(*spec.obs_keys).clone()
+    state = actor.module[0].module.encoder(obs["belief_image"], obs["observation"])
+    assert state.shape[-1] == spec.observation_size() + 4
+    torch.testing.assert_close(state[..., : spec.observation_size()], obs["observation"])
+    a1 = actor(obs.clone())["action"]
+    moved = obs.clone()
+    moved["observation"] = 1.0 - moved["observation"]
+    assert not torch.allclose(actor(moved.clone())["action"], a1)
+    assert critic(actor(obs.clone()))["state_action_value"].shape == (2, 3, 1)
+    assert {"log_belief", "measurement", "target_estimate"} <= set(
+        DeployedActor(spec, actor).in_keys
+    )
+    with pytest.raises(ValueError, match="model.vector must be false for obs='multimodal'"):
+        ModelSpec(obs="multimodal", vector=True)
+    with pytest.raises(ValueError, match="model.vector must be false with model.estimates"):
+        ModelSpec(obs="image", vector=True, estimates=True)
+    with pytest.raises(ValueError, match="vector=True adds the multimodal vector"):
+        make_env("multimodal", vector=True, **TINY)
+
+
 def test_model_spec_new_fields_default_to_the_old_layout_and_are_validated():
     old = ModelSpec(obs="multimodal", num_targets=3).to_dict()
     for key in ("belief_stats", "time_feature", "max_steps"):
