@@ -1,0 +1,13 @@
+# @package _global_
+# td3_image_vector on 1.5x the frames (72,000; exploration annealed over 60,000): its periodic
+# evaluations were still falling at 48k (0.26 / 0.25 / 0.23 / 0.22 over the last 16k frames).
+#   bash benchmarks/learned_rows.sh td3_image td3_image_vector_long 0 checkpoint,random,greedy-local
+model:
+  shared_encoder: true
+  latent_dim: 16
+  vector: true
+  belief_stats: true
+collector:
+  total_frames: 72_000
+exploration:
+  annealing_frames: 60_000
