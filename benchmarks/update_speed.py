@@ -60,14 +60,23 @@ def random_batch(spec, batch: int) -> TensorDict:
     """A replay sample with the keys and dtypes the recipe stores (uint8 images)."""
     g = torch.Generator().manual_seed(0)
 
+    s, m = spec.image_size, spec.num_targets
+    shapes = {  # every key an actor can read (spec.obs_keys picks its own)
+        "observation": (spec.observation_size(),),
+        "robot_position": (2,),
+        "time_left": (1,),
+        "belief_stats": (6 * m,),
+        "target_estimate": (m, 2),
+    }
+
     def obs():
-        if spec.obs == "multimodal":
-            return {"observation": torch.rand(batch, spec.observation_size(), generator=g)}
-        s = spec.image_size
-        image = torch.randint(0, 256, (batch, 1, s, s), generator=g, dtype=torch.uint8)
-        out = {"belief_image": image, "robot_position": torch.rand(batch, 2, generator=g) * 20}
-        if spec.time_feature:
-            out["time_left"] = torch.rand(batch, 1, generator=g)
+        out = {}
+        for key in spec.obs_keys:
+            if key == "belief_image":
+                shape = (batch, 1, s, s)
+                out[key] = torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)
+            else:
+                out[key] = torch.rand(batch, *shapes[key], generator=g)
         return out
 
     nxt = obs()
