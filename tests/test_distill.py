@@ -15,7 +15,7 @@ from test_recipes import TINY as TD3_TINY
 
 from activeloc import training as T
 from activeloc.checkpoint import CheckpointError, load_actor, load_checkpoint
-from activeloc.models import make_actor
+from activeloc.models import ModelSpec, make_actor
 from activeloc.training import distill as D
 from activeloc.transforms import make_env
 
@@ -412,3 +412,30 @@ def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
     )
     assert bad.returncode == 2
     assert "dagger.expert_kwargs: max_cells must be an integer >= 1" in bad.stderr
+
+
+def test_init_from_names_the_image_input_fields_that_differ(tmp_path):
+    """An image actor saved with the vector (or the estimates) beside its latent does not load
+    into one without, and the error names the field."""
+    from activeloc.checkpoint import FORMAT, VERSION, save_checkpoint
+
+    base = dict(obs="image", image_size=8, latent_dim=4, hidden=(16, 16), time_feature=True)
+    saved = ModelSpec(**base, vector=True, belief_stats=True)
+    torch.manual_seed(0)
+    path = save_checkpoint(
+        {
+            "format": FORMAT,
+            "version": VERSION,
+            "model": saved.to_dict(),
+            "actor": make_actor(saved).state_dict(),
+        },
+        tmp_path / "vector.pt",
+    )
+    fresh = make_actor(saved)
+    D.init_actor_from(fresh, saved, path)  # the same fields load
+    for other, field in (
+        (ModelSpec(**base, belief_stats=True), "vector"),
+        (ModelSpec(**base, estimates=True), "estimates"),
+    ):
+        with pytest.raises(CheckpointError, match=rf"{field}: checkpoint"):
+            D.init_actor_from(make_actor(other), other, path)

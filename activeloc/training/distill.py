@@ -296,6 +296,8 @@ _ACTOR_FIELDS = {
         "sensor",
         "robot_channel",
         "belief_stats",
+        "estimates",
+        "vector",
     ),
     "multimodal": (
         "sensor",
@@ -315,10 +317,10 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
-    latent, sensor, robot channel, ``belief_stats``; multimodal: sensor, ``num_targets``,
-    normalization, bearing encoding, ``belief_stats``, ``actor_net``, ``heading_bins``); an
-    image actor without ``belief_stats``, and a ``target_sum`` one, may change
-    ``num_targets``, as they run for any number.
+    latent, sensor, robot channel, ``belief_stats``, ``estimates``, ``vector``; multimodal:
+    sensor, ``num_targets``, normalization, bearing encoding, ``belief_stats``, ``actor_net``,
+    ``heading_bins``); an image actor without ``belief_stats``, ``estimates`` and ``vector``,
+    and a ``target_sum`` one, may change ``num_targets``, as they run for any number.
     Returns the checkpoint's ``{"algorithm", "progress"}`` for the log. Raises
     :class:`~activeloc.checkpoint.CheckpointError` naming the fields that differ.
     """
