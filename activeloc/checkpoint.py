@@ -169,18 +169,23 @@ def _check_env(spec: ModelSpec, env, path) -> None:
         raise CheckpointError(
             f"{where} was trained with area_size={spec.area_size}, the env has {p.area_size}"
         )
-    if spec.obs == "multimodal":
-        if p.num_targets != spec.num_targets and not spec.any_num_targets:
+    if p.num_targets != spec.num_targets and not spec.any_num_targets:
+        if spec.obs == "multimodal":
             raise CheckpointError(
                 f"{where} is a multimodal actor for num_targets={spec.num_targets}; its input "
                 f"size is fixed, so it cannot run with num_targets={p.num_targets} (an image "
                 "actor or a model.actor_net='target_sum' one can)"
             )
-        if p.sensor != spec.sensor:
+        raise CheckpointError(
+            f"{where} is an image actor for num_targets={spec.num_targets} that reads "
+            "per-target inputs beside the image (model.belief_stats, estimates or vector); it "
+            f"cannot run with num_targets={p.num_targets} (an image actor without them can)"
+        )
+    if p.sensor != spec.sensor:
+        if spec.obs == "multimodal" or spec.vector:  # the vector holds measurements
             raise CheckpointError(
                 f"{where} was trained with sensor={spec.sensor!r}, the env has {p.sensor!r}"
             )
-    elif p.sensor != spec.sensor:
         warnings.warn(
             f"{where} was trained with sensor={spec.sensor!r}; running it with {p.sensor!r}",
             stacklevel=3,
@@ -195,9 +200,11 @@ def _check_env(spec: ModelSpec, env, path) -> None:
 def load_actor(path, env, device=None) -> DeployedActor:
     """The trained actor of a checkpoint (any recipe) as a policy for ``env`` (base or transformed).
 
-    The image actor runs for any number of targets and grid size (the image is always resized to
-    the trained S x S); the multimodal actor needs the trained sensor, and the trained
-    ``num_targets`` unless its ``actor_net`` is ``"target_sum"`` (which reads m from the vector).
+    The image actor runs for any grid size (the image is always resized to the trained S x S) and,
+    without per-target inputs beside the image (``belief_stats``, ``estimates``, ``vector``), for
+    any number of targets; the multimodal actor (and the image one with ``vector``) needs the
+    trained sensor, and the trained ``num_targets`` unless its ``actor_net`` is
+    ``"target_sum"`` (which reads m from the vector).
     """
     device = torch.device(device) if device is not None else getattr(env, "device", None)
     state = load_checkpoint(path, map_location=device or "cpu")

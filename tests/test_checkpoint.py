@@ -187,3 +187,27 @@ def test_a_version_1_sac_optimizer_with_log_alpha_in_the_critic_group_resumes_sp
     torch.testing.assert_close(critic.state_dict()["state"][1]["exp_avg_sq"], ref[1]["exp_avg_sq"])
     assert alpha.param_groups[0]["lr"] == 3e-4 and critic.param_groups[0]["lr"] == 1e-3
     assert _legacy_optim({"optim": split}) == split  # a current file is left as it is
+
+
+def test_an_image_actor_with_per_target_inputs_refuses_another_m_or_sensor(tmp_path):
+    """An image actor reading the vector (or statistics, estimates) beside the image has a fixed
+    m, and with the vector the trained sensor too: clear errors, not a shape failure; a plain
+    image actor still runs at any m."""
+    spec = ModelSpec(obs="image", image_size=8, latent_dim=4, vector=True, belief_stats=True)
+    state, _ = actor_checkpoint(spec)
+    path = save_checkpoint(state, tmp_path / "vector.pt")
+    env = ActiveLocalizationEnv(num_targets=2, grid_size=16, max_steps=5)
+    actor = load_actor(path, env)
+    assert actor(env.reset())["action"].shape == (1,)
+    with pytest.raises(CheckpointError, match="image actor for num_targets=2 that reads"):
+        load_actor(path, ActiveLocalizationEnv(num_targets=3, grid_size=16, max_steps=5))
+    with pytest.raises(CheckpointError, match="trained with sensor='bearing', the env has 'range'"):
+        load_actor(path, ActiveLocalizationEnv(sensor="range", num_targets=2, grid_size=16))
+    stats = ModelSpec(obs="image", image_size=8, latent_dim=4, estimates=True)
+    path = save_checkpoint(actor_checkpoint(stats)[0], tmp_path / "estimates.pt")
+    with pytest.raises(CheckpointError, match="image actor for num_targets=2"):
+        load_actor(path, ActiveLocalizationEnv(num_targets=4, grid_size=16, max_steps=5))
+    plain = ModelSpec(obs="image", image_size=8, latent_dim=4)
+    path = save_checkpoint(actor_checkpoint(plain)[0], tmp_path / "plain.pt")
+    four = ActiveLocalizationEnv(num_targets=4, grid_size=16, max_steps=5)
+    assert load_actor(path, four)(four.reset())["action"].shape == (1,)
