@@ -1,13 +1,16 @@
 # TD3 on the belief image ("TD3 image" of Engin & Isler): python recipes/td3_image.py [key=value ...]
 #
-# CPU default, sized for a 2-core machine in about 10 minutes: 2 targets, bearing, a 64 x 64
+# CPU default, sized for a 2-core machine in about 15 minutes: 2 targets, bearing, a 64 x 64
 # grid (cell 0.31; the env runs ~3x faster than at 200 x 200 and the image loses nothing at
 # 32 px), a 32 x 32 uint8 image, the small CNN (ResNet-34 costs ~40x more per update on a CPU),
 # one encoder for the actor and both critics (model.shared_encoder: 2x the frames/s of an
-# encoder per network) and a 16-d latent (the paper's 128 kept TD3 at 1.0-1.5 here).
-# Measured here (100 episodes, seed 0; docs/results.md, "Reading"): final error 0.406 / 0.381 /
-# 0.303 / 0.347 over seeds 0-3, mean 0.36 (seed 3: the plain command, 10 min with its final
-# evaluation, alone on the machine), against random 2.47 and greedy-local 0.14; on 24k frames 0.34 / 1.29 / 0.50; with the
+# encoder per network), a 16-d latent (the paper's 128 kept TD3 at 1.0-1.5 here), beside it
+# the multimodal recipe's vector (model.vector: position, measurements, estimates, belief
+# statistics, time; the authors' image state, too, appends the estimates to the latent), and
+# 72k frames. Measured here (100 episodes, seed 0; docs/results.md, "Reading"): final error
+# 0.180 / 0.196 over seeds 0-1 (td3_image_vector_long), against random 2.47 and greedy-local
+# 0.143; on 48k frames 0.235 / 0.271 / 0.289; the image-only actor (model.vector=false
+# model.belief_stats=false, 48k frames, the default before) 0.36 over four seeds, with the
 # 128-d latent 1.29 (shared encoder) and 1.31 (an encoder per network, 24k frames each).
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
 #   python recipes/td3_image.py --config-name config_image_paper
@@ -34,7 +37,7 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
 model:  # networks (activeloc.models.ModelSpec)
-  obs: image  # fixed by the recipe: the actor sees belief_image + robot_position
+  obs: image  # fixed by the recipe: the actor sees belief_image (+ the vector, below)
   encoder: small_cnn  # small_cnn (three stride-2 convs, CPU) or resnet34 (paper, GPU)
   image_size: 32  # S of the S x S belief image fed to the encoder
   image_dtype: uint8  # uint8 (4x smaller replay) or float32
@@ -52,19 +55,20 @@ model:  # networks (activeloc.models.ModelSpec)
                         # encoder per network (the default before; as good, half as fast)
   frozen_encoder: false  # true (with shared_encoder): the encoder keeps its random initial
                          # weights, as the authors' code (a random, never-trained network)
-  belief_stats: false  # true: + each target's belief mean, std (x, y), correlation and entropy
-                       # (6m numbers, the multimodal vector's) next to the position; the actor
-                       # then runs for this num_targets only
+  belief_stats: true  # + each target's belief mean, std (x, y), correlation and entropy (6m
+                      # numbers): inside the vector with vector: true, else next to the
+                      # position; the actor then runs for this num_targets only
   estimates: false  # true: + the filter's target estimates (m x 2, / L) next to the position, as
                     # the authors' image state has them; the actor then runs for this m only
-  vector: false  # true: the networks read the multimodal vector (position, measurements,
-                 # estimates, and the statistics / time when set) beside the latent; fixed m
+  vector: true  # the networks read the multimodal vector (position, measurements, estimates,
+                # statistics, time) beside the latent, for this m only; 48k frames: 0.265
+                # mean over 3 seeds, against 0.359 with false (image, position, time)
   heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no
                   # saturation; heading_scale unused) or tanh (wrap(k pi tanh u); paper: k = 1).
                   # 12k frames, multimodal: atan2 0.64 mean, tanh 1.02 (docs/learning.md)
 
 collector:
-  total_frames: 48_000  # env steps over all envs (a frame = one env step); 24k: 0.34-1.29 mean error
+  total_frames: 72_000  # env steps over all envs (a frame = one env step); 48k: 0.24-0.29 mean error
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
   kind: single  # single: one process; multi_sync: MultiSyncCollector; ray: RayCollector
@@ -103,7 +107,7 @@ optim:
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start
   final_scale: 0.3  # the std is annealed linearly to final_scale * std ...
-  annealing_frames: 40_000  # ... over this many frames
+  annealing_frames: 60_000  # ... over this many frames
 
 eval:  # the evaluation harness (activeloc.evaluate) on separate, fixed episodes
   every_frames: 4_000  # evaluate the deterministic actor every this many frames

@@ -23,6 +23,9 @@ model:
   heading: tanh  # the paper's actor (the CPU default: atan2 heading, time feature)
   heading_scale: 1.0  # pi tanh(u)
   time_feature: false
+  vector: false  # the paper's state: the position and the latent (the CPU default adds the
+  belief_stats: false  # multimodal vector; the authors' code appends the estimates:
+                       # model.estimates=true)
   shared_encoder: false  # an encoder per network (the CPU default shares one); the authors'
                          # code encodes with a random, never-trained network, which is
                          # shared_encoder=true frozen_encoder=true

@@ -5,14 +5,17 @@
     python recipes/td3_image.py --config-name config_image_paper  # ResNet-34, 200 x 200 (GPU)
     python recipes/td3_image.py resume=runs/td3_image-.../checkpoints/last.pt
     python recipes/td3_image.py init_from=runs/distill_image-.../checkpoints/last.pt \\
-        model.latent_dim=128 optim.actor_frozen_frames=4000 collector.init_random_frames=0
-        # fine-tune a distilled actor (the distill config's latent is the paper's 128)
+        model.latent_dim=128 model.vector=false model.belief_stats=false \\
+        optim.actor_frozen_frames=4000 collector.init_random_frames=0
+        # fine-tune a distilled actor (the distill config's image actor: the paper's 128-d
+        # latent, the position and the time, no vector)
         # (add optim.bc_coef=0.8 to keep it near its start, TD3+BC-style)
     python -m activeloc.evaluate --policy checkpoint \\
         --checkpoint runs/td3_image-.../checkpoints/last.pt
 
 The actor sees the summed belief histogram as an S x S image and the robot position (on the CPU
-default through a 16-d latent of one encoder shared with the critics); the loop
+default through a 16-d latent of one encoder shared with the critics, with the multimodal
+vector beside it: ``model.vector``); the loop
 is TorchRL's TD3: collect a batch with a noisy actor, store its transitions, run
 ``utd_ratio * frames`` critic updates with an actor and target update every
 ``policy_update_delay`` of them, evaluate and checkpoint every N frames.

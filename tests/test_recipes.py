@@ -139,11 +139,11 @@ def test_transitions_in_the_buffer_never_hold_the_raw_belief():
     keys = set(buffer.sample(5).keys(True, True))
     assert "log_belief" not in keys and ("next", "log_belief") not in keys
     assert "target_position" not in keys
+    assert spec.obs_keys == ["belief_image", "observation"]  # the default: image and vector
     assert {
-        "belief_image",
-        "robot_position",
+        *spec.obs_keys,
         "action",
-        ("next", "belief_image"),
+        *(("next", k) for k in spec.obs_keys),
         ("next", "reward"),
         ("next", "terminated"),
     } <= keys

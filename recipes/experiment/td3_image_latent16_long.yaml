@@ -1,8 +1,11 @@
 # @package _global_
 # td3_image_latent16 on twice the frames (48,000, the multimodal recipe's budget; exploration
-# annealed over 40,000): the image default since (seed 3 is the plain python recipes/td3_image.py).
+# annealed over 40,000): the image default before td3_image_vector (its seed 3 was the plain
+# python recipes/td3_image.py of then).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_latent16_long 0 checkpoint,random,greedy-local
 model:
+  vector: false  # pinned: the image-only state it ran with (the default has the vector since)
+  belief_stats: false
   shared_encoder: true
   latent_dim: 16
 collector:

@@ -4,6 +4,8 @@
 # td3_image_shared.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_separate 1
 model:
+  vector: false  # pinned: the image-only state it ran with (the default has the vector since)
+  belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: false
 collector:  # the image default's budget when this ran (now 48k frames)

@@ -4,6 +4,8 @@
 # wall-clock with the cheaper shared-encoder update.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared_long 0 checkpoint,random,greedy-local
 model:
+  vector: false  # pinned: the image-only state it ran with (the default has the vector since)
+  belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true
 collector:

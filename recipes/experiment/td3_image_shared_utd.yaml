@@ -3,6 +3,8 @@
 # and twice the updates per frame (0.5, the multimodal recipe's ratio), 4x the samples per frame.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared_utd 0 checkpoint,random,greedy-local
 model:
+  vector: false  # pinned: the image-only state it ran with (the default has the vector since)
+  belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true
 optim:

@@ -1,5 +1,6 @@
 # @package _global_
-# td3_image_vector on 1.5x the frames (72,000; exploration annealed over 60,000): its periodic
+# td3_image_vector on 1.5x the frames (72,000; exploration annealed over 60,000), the image
+# default since (its seed 3 is the plain python recipes/td3_image.py seed=3): its periodic
 # evaluations were still falling at 48k (0.26 / 0.25 / 0.23 / 0.22 over the last 16k frames).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_vector_long 0 checkpoint,random,greedy-local
 model:
