@@ -8,8 +8,9 @@
 # the multimodal recipe's vector (model.vector: position, measurements, estimates, belief
 # statistics, time; the authors' image state, too, appends the estimates to the latent), and
 # 72k frames. Measured here (100 episodes, seed 0; docs/results.md, "Reading"): final error
-# 0.180 / 0.196 over seeds 0-1 (td3_image_vector_long), against random 2.47 and greedy-local
-# 0.143; on 48k frames 0.235 / 0.271 / 0.289; the image-only actor (model.vector=false
+# 0.180 / 0.196 / 0.162 / 0.218 over seeds 0-3 (td3_image_vector_long; seed 3 the plain command,
+# 14 min with its final evaluation beside one other job), mean 0.189, 1.32x greedy-local's
+# 0.143 (random 2.47); on 48k frames 0.265; the image-only actor (model.vector=false
 # model.belief_stats=false, 48k frames, the default before) 0.36 over four seeds, with the
 # 128-d latent 1.29 (shared encoder) and 1.31 (an encoder per network, 24k frames each).
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
