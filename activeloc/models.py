@@ -325,8 +325,8 @@ class SmallCNN(nn.Module):
 
     Cheap enough for a 2-core CPU at S = 32..64, where ResNet-34 is not. The weights are kept
     channels-last (NHWC): oneDNN's kernels for these small convolutions are ~15% faster so on a
-    CPU (one TD3 image update: 72 against 85 ms, batch 64, 1 thread); the features, flattened in
-    the usual (C, H, W) order, are the same to float rounding.
+    CPU (one shared TD3 image update: 84.6 against 99.0 ms median, batch 64, 1 thread); the
+    features, flattened in the usual (C, H, W) order, are the same to float rounding.
     """
 
     def __init__(self, image_size: int, channels=(16, 32, 32), in_channels: int = 1):
