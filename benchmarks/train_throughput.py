@@ -7,8 +7,7 @@
 Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env, noisy actor,
 single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
 ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase by
-phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update and
-the small CNN's weights in the usual layout, not channels-last),
+phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update),
 ``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
 ``model.shared_encoder=true``). The impls run one after another (not interleaved: each owns a
@@ -61,8 +60,6 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
     actor = make_actor(spec, device)
-    if impl == "torchrl":  # the base commit's layout of the small CNN's weights (not channels-last)
-        actor = actor.to(memory_format=torch.contiguous_format)
     critic = make_critic(spec, device, actor=actor)
     loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)

@@ -10,7 +10,7 @@ heads; the image net's small CNN at that config's ``image_size``). Variants, tim
 interleaved repeats so that the ratios compare the same moments of a shared machine:
 
 ``torchrl``   the base recipe's update: ``TD3Loss.value_loss`` / ``actor_loss``, Adam (torch's
-              default foreach), ``SoftUpdate.step``, the CNN's weights in the usual layout.
+              default foreach), ``SoftUpdate.step``.
 ``plain``     the reference: the same networks written as plain modules (two critic copies, no
               vmap, no tensordict), Adam, ``torch._foreach_lerp_`` targets. Written here.
 ``ours``      :class:`activeloc.training.td3.TD3Update` (the recipe's update), Adam as the
@@ -90,14 +90,10 @@ def random_batch(spec, batch: int) -> TensorDict:
     return TensorDict({**obs(), "action": action, "next": nxt}, batch_size=[batch])
 
 
-def build(cfg, base_layout: bool = False):
-    """The recipe's networks, loss and optimizers; ``base_layout``: the small CNN's weights in the
-    usual (NCHW) layout, as the base commit had them (the recipe keeps them channels-last)."""
+def build(cfg):
     spec = T.make_model_spec(cfg)
     torch.manual_seed(0)
     actor = make_actor(spec)
-    if base_layout:
-        actor = actor.to(memory_format=torch.contiguous_format)
     critic = make_critic(spec, actor=actor)
     loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
     return spec, actor, critic, loss, target_updater, T.td3.make_optimizers(cfg, loss)
@@ -105,7 +101,7 @@ def build(cfg, base_layout: bool = False):
 
 def torchrl_update(cfg):
     """The base commit's recipe update: TorchRL's own path (``T.td3.torchrl_update``)."""
-    spec, _, _, loss, target_updater, optim = build(cfg, base_layout=True)
+    spec, _, _, loss, target_updater, optim = build(cfg)
     return spec, T.td3.torchrl_update(loss, target_updater, optim)
 
 
