@@ -323,10 +323,9 @@ def robot_image(position: torch.Tensor, area_size: float, size: int) -> torch.Te
 class SmallCNN(nn.Module):
     """Three stride-2 3x3 convolutions: (N, C, S, S) -> (N, 32 * ceil(S / 8)^2) features.
 
-    Cheap enough for a 2-core CPU at S = 32..64, where ResNet-34 is not. The weights are kept
-    channels-last (NHWC): oneDNN's kernels for these small convolutions are ~15% faster so on a
-    CPU (one shared TD3 image update: 84.6 against 99.0 ms median, batch 64, 1 thread); the
-    features, flattened in the usual (C, H, W) order, are the same to float rounding.
+    Cheap enough for a 2-core CPU at S = 32..64, where ResNet-34 is not. (Channels-last weights
+    made these convolutions ~15% faster on a CPU, but TorchRL's Ray weight synchronization
+    needs contiguous tensors, so the weights keep the usual layout.)
     """
 
     def __init__(self, image_size: int, channels=(16, 32, 32), in_channels: int = 1):
@@ -335,7 +334,7 @@ class SmallCNN(nn.Module):
         for c in channels:
             layers += [nn.Conv2d(c_in, c, 3, stride=2, padding=1), nn.ReLU()]
             c_in, s = c, (s + 1) // 2
-        self.net = nn.Sequential(*layers, nn.Flatten()).to(memory_format=torch.channels_last)
+        self.net = nn.Sequential(*layers, nn.Flatten())
         self.out_features = c_in * s * s
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import math
 
 import pytest
@@ -12,7 +11,6 @@ from torchrl.objectives import TD3Loss
 
 from activeloc.models import (
     ModelSpec,
-    SmallCNN,
     TargetSumActorNet,
     heading_spec,
     make_actor,
@@ -283,25 +281,3 @@ def test_target_sum_actor_learns_with_a_td3_critic_and_refuses_a_tanh_normal_hea
     assert (td["action"].abs() <= F32_PI).all()
     with pytest.raises(ValueError, match="model.heading must be 'tanh'"):
         make_sac_actor(spec)
-
-
-def test_small_cnn_channels_last_matches_the_usual_layout():
-    """The small CNN keeps channels-last weights (faster on a CPU); features and gradients equal
-    those of the same weights in the usual layout."""
-    torch.manual_seed(0)
-    net = SmallCNN(32, in_channels=2)
-    assert all(
-        m.weight.is_contiguous(memory_format=torch.channels_last)
-        for m in net.modules()
-        if isinstance(m, torch.nn.Conv2d)
-    )
-    ref = copy.deepcopy(net).to(memory_format=torch.contiguous_format)
-    assert not ref.net[0].weight.is_contiguous(memory_format=torch.channels_last)
-    x = torch.rand(5, 2, 32, 32)
-    out, out_ref = net(x), ref(x)
-    assert out.shape == (5, net.out_features)
-    torch.testing.assert_close(out, out_ref)
-    out.square().sum().backward()
-    out_ref.square().sum().backward()
-    for p, q in zip(net.parameters(), ref.parameters(), strict=True):
-        torch.testing.assert_close(p.grad, q.grad)

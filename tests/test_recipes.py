@@ -35,6 +35,8 @@ TINY = (
 
 
 IMAGE = ["model.image_size=16"]
+# the image-only state (the default reads the vector beside the image)
+IMAGE_ONLY = ["model.vector=false", "model.belief_stats=false"]
 
 
 def config(name: str, overrides=()):
@@ -89,7 +91,7 @@ def run(args, cwd, env_extra=None):
         (
             "td3_image.py",
             "config_image",
-            [*IMAGE, "model.robot_channel=true", "model.estimates=true"],
+            [*IMAGE, *IMAGE_ONLY, "model.robot_channel=true", "model.estimates=true"],
         ),
         # an encoder per network (the default shares one), with the vector beside the image:
         # its update, checkpoint and the CLI
