@@ -20,40 +20,53 @@ Nothing is asserted.
 from __future__ import annotations
 
 import argparse
+import math
 
 import torch
 
-from activeloc.dynamics import BrownianTargets
+from activeloc.dynamics import BrownianTargets, sample_targets
+
+LAST_K = (1, 5, 10, 25)
 
 
-def main() -> None:
+def lag_errors(variance: float, steps: int, area: float, samples: int, seed: int = 0) -> dict:
+    """{estimate name: (samples,) distances to the path's end}: the path average (the
+    equal-weight filter with equally precise measurements) and the means of the last k
+    positions (k in :data:`LAST_K`, k <= steps + 1), over ``samples`` paths of the env's
+    Brownian motion started as the env starts its targets (``target_init="central"``)."""
+    g = torch.Generator().manual_seed(seed)
+    motion = BrownianTargets(variance)
+    x = sample_targets((samples,), 1, area, "central", g)[:, 0]  # (N, 2)
+    path = [x]
+    for _ in range(steps):
+        x = motion.step(x, area, generator=g)
+        path.append(x)
+    P = torch.stack(path)  # (T + 1, N, 2)
+    rows = {"path average (the filter, equal precision)": P.mean(0)}
+    for k in LAST_K:
+        if k <= steps + 1:
+            rows[f"mean of the last {k} positions"] = P[-k:].mean(0)
+    return {name: (est - P[-1]).norm(dim=-1) for name, est in rows.items()}
+
+
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--variance", type=float, default=0.1, help="per-step covariance variance * I")
     ap.add_argument("--steps", type=int, default=50, help="episode length T")
     ap.add_argument("--area", type=float, default=20.0, help="side L of the area")
     ap.add_argument("--samples", type=int, default=200_000, help="target paths drawn")
     ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.steps < 1 or args.samples < 1:
-        raise SystemExit("--steps and --samples must be >= 1")
-    g = torch.Generator().manual_seed(args.seed)
-    motion = BrownianTargets(args.variance)  # validates the variance
-    L = args.area
-    x = L / 4 + torch.rand(args.samples, 2, generator=g) * (L / 2)  # the env's central start
-    path = [x]
-    for _ in range(args.steps):
-        x = motion.step(x, L, generator=g)
-        path.append(x)
-    P = torch.stack(path)  # (T + 1, N, 2)
-    final = P[-1]
-    print(f"variance {args.variance}, {args.steps} steps, L = {L}, {args.samples} paths")
+        ap.error("--steps and --samples must be integers >= 1")
+    if not (math.isfinite(args.variance) and args.variance > 0):
+        ap.error(f"--variance must be a finite number > 0, got {args.variance}")
+    if not (math.isfinite(args.area) and args.area > 0):
+        ap.error(f"--area must be a finite number > 0, got {args.area}")
+    errors = lag_errors(args.variance, args.steps, args.area, args.samples, args.seed)
+    print(f"variance {args.variance}, {args.steps} steps, L = {args.area}, {args.samples} paths")
     print(f"{'estimate':<46} {'mean':>7} {'median':>7} {'p95':>7}")
-    rows = [("path average (the filter, equal precision)", P.mean(0))]
-    for k in (1, 5, 10, 25):
-        if k <= args.steps + 1:
-            rows.append((f"mean of the last {k} positions", P[-k:].mean(0)))
-    for name, est in rows:
-        e = (est - final).norm(dim=-1)
+    for name, e in errors.items():
         print(f"{name:<46} {e.mean():7.3f} {e.median():7.3f} {e.quantile(0.95):7.3f}")
 
 
