@@ -396,13 +396,14 @@ class ImageStateEncoder(nn.Module):
             nn.Tanh(),
         )
         self.area_size = spec.area_size
-        stats = 6 * spec.num_targets if spec.belief_stats else 0
-        self.estimates = spec.estimates
-        est = 2 * spec.num_targets if spec.estimates else 0
-        self.out_features = 2 + int(spec.time_feature) + stats + est + spec.latent_dim
-        self.vector = spec.vector
-        if spec.vector:
-            self.out_features = spec.observation_size() + spec.latent_dim
+        self.estimates, self.vector = spec.estimates, spec.vector
+        if spec.vector:  # the whole multimodal vector in place of the position and its extras
+            beside = spec.observation_size()
+        else:
+            stats = 6 * spec.num_targets if spec.belief_stats else 0
+            est = 2 * spec.num_targets if spec.estimates else 0
+            beside = 2 + int(spec.time_feature) + stats + est
+        self.out_features = beside + spec.latent_dim
 
     def forward(self, image: torch.Tensor, position: torch.Tensor, *extra) -> torch.Tensor:
         """``extra``: ``time_left``, ``belief_stats`` and / or ``target_estimate``, as

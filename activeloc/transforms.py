@@ -534,20 +534,20 @@ def observation_transforms(
     if vector and obs != "image":
         raise ValueError(f"vector=True adds the multimodal vector to obs='image', got obs={obs!r}")
     if obs == "multimodal" or vector:
-        image = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)] if vector else []
-        return [
-            *image,
-            MultimodalObservation(
-                sensor,
-                area_size,
-                normalize=normalize,
-                bearing_encoding=bearing_encoding,
-                belief_stats=belief_stats,
-                time_feature=time_feature,
-                max_steps=max_steps,
-            ),
-        ]
+        vec = MultimodalObservation(
+            sensor,
+            area_size,
+            normalize=normalize,
+            bearing_encoding=bearing_encoding,
+            belief_stats=belief_stats,
+            time_feature=time_feature,
+            max_steps=max_steps,
+        )
+        if obs == "multimodal":
+            return [vec]
     parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
+    if vector:
+        return [*parts, vec]
     if time_feature:
         parts.append(TimeLeft(max_steps))
     if belief_stats:

@@ -68,6 +68,7 @@ def random_batch(spec, batch: int) -> TensorDict:
         "belief_stats": (6 * m,),
         "target_estimate": (m, 2),
     }
+    scale = {"robot_position": spec.area_size, "target_estimate": spec.area_size}  # world units
 
     def obs():
         out = {}
@@ -76,7 +77,7 @@ def random_batch(spec, batch: int) -> TensorDict:
                 shape = (batch, 1, s, s)
                 out[key] = torch.randint(0, 256, shape, generator=g, dtype=torch.uint8)
             else:
-                out[key] = torch.rand(batch, *shapes[key], generator=g)
+                out[key] = torch.rand(batch, *shapes[key], generator=g) * scale.get(key, 1.0)
         return out
 
     nxt = obs()
