@@ -3,6 +3,8 @@
     python benchmarks/train_throughput.py                          # both recipes, 6 timed batches
     python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl torchrl ours
     python benchmarks/train_throughput.py --obs image model.image_size=48   # config overrides
+    python benchmarks/train_throughput.py --obs image --impl torchrl ours+shared \
+        --collector single multi_async                  # + collection on a second core
 
 Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env, noisy actor,
 single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
@@ -10,8 +12,12 @@ single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
 phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update),
 ``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
-``model.shared_encoder=true``). The impls run one after another (not interleaved: each owns a
-collector), so on a shared machine repeat the command and compare the shares.
+``model.shared_encoder=true``). ``--collector`` runs each impl with each ``collector.kind``:
+``single`` (the default: the env steps in this process, between the updates) or
+``multi_async`` (one worker process steps the env while this one updates, so on two cores
+the collection overlaps the updates; "collect" is then the wait for the worker's batch). The
+runs go one after another (not interleaved: each owns a collector), so on a shared machine
+repeat the command and compare the shares.
 
 Prints, per impl, the mean milliseconds per batch of each phase, its share, and frames/s.
 """
@@ -19,6 +25,7 @@ Prints, per impl, the mean milliseconds per batch of each phase, its share, and 
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import sys
 import time
@@ -42,9 +49,10 @@ def make_update(impl, cfg, spec, loss, target_updater, optim):
     return T.td3.TD3Update(cfg, spec, loss, optim)
 
 
-def run(obs: str, impl: str, overrides, batches: int, warmup: int) -> dict:
+def run(obs: str, impl: str, overrides, batches: int, warmup: int, kind: str = "single") -> dict:
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
     over = [*SEPARATE[obs], *overrides]  # an encoder per network unless ours+shared
+    over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
     if impl == "torchrl":
         over += ["optim.fused=false", "optim.compile=false"]
     elif impl == "ours+compile":
@@ -122,6 +130,13 @@ def main() -> None:
         default=["torchrl", "ours"],
         choices=["torchrl", "ours", "ours+compile", "ours+shared"],
     )
+    ap.add_argument(
+        "--collector",
+        nargs="+",
+        default=["single"],
+        choices=["single", "multi_async"],
+        help="collector.kind for every impl (multi_async: one worker process)",
+    )
     ap.add_argument("--batches", type=int, default=6, help="timed batches per impl")
     ap.add_argument("--warmup", type=int, default=8, help="untimed batches that fill the buffer")
     ap.add_argument("--threads", type=int, default=1)
@@ -130,13 +145,17 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
     for obs in args.obs:
-        for impl in args.impl:
+        for impl, kind in itertools.product(args.impl, args.collector):
             if impl == "ours+shared" and obs != "image":
                 continue  # only the image nets have an encoder to share
-            r = run(obs, impl, args.overrides, args.batches, args.warmup)
+            # A worker collector's shutdown raises this process's thread count (TorchRL gives
+            # the workers' threads back), so every run starts from --threads again.
+            torch.set_num_threads(args.threads)
+            r = run(obs, impl, args.overrides, args.batches, args.warmup, kind)
             cells = "  ".join(f"{k} {r['ms'][k]:7.1f} ({r['share'][k]:4.0%})" for k in PHASES)
+            label = impl if kind == "single" else f"{impl}/{kind}"
             print(
-                f"{obs:<10} {impl:<13} {r['fps']:7.1f} frames/s  ms/batch: {cells}"
+                f"{obs:<10} {label:<13} {r['fps']:7.1f} frames/s  ms/batch: {cells}"
                 f"  [{r['updates_per_batch']} updates/batch; load {os.getloadavg()[0]:.2f}]",
                 flush=True,
             )

@@ -57,8 +57,9 @@ collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)
   frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
-  kind: single  # single: one process; multi_sync: MultiSyncCollector; ray: RayCollector
-  num_workers: 2  # multi_sync / ray: workers, each with its own env.num_envs envs
+  kind: single  # single: one process; multi_sync: MultiSyncCollector; multi_async: MultiAsyncCollector
+                # (collects while this process trains; num_workers=1 uses a second core); ray: RayCollector
+  num_workers: 2  # multi_sync / multi_async / ray: workers, each with its own env.num_envs envs
   ray_address: null  # ray: null starts a local cluster; auto or ray://head:10001 joins one
   cpus_per_worker: 1  # ray: CPUs each collector actor reserves
   gpus_per_worker: 0  # ray: GPUs (fractions allowed) each actor reserves

@@ -133,6 +133,10 @@ def test_minibatches_cover_the_batch_once_per_epoch():
             "collector.kind=ray collector.num_workers=3",
             r"must be a multiple of collector.num_workers x env.num_envs \(3 x 4\)",
         ),
+        (
+            "collector.kind=multi_async collector.num_workers=1",
+            "collector.kind=multi_async is for the off-policy recipes",
+        ),
     ],
 )
 def test_ppo_config_errors_name_the_field(override, message):

@@ -1,4 +1,4 @@
-"""The SAC recipe end to end, its exported actor, and the multi-process collector switch."""
+"""The SAC recipe end to end, its exported actor, and the multi-process collector switches."""
 
 from __future__ import annotations
 
@@ -126,6 +126,57 @@ def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
     assert headings[0].tolist() == pytest.approx([k * math.tanh(0.1)], abs=1e-5)
     expect = math.remainder(k * math.tanh(-0.3), 2 * math.pi)
     assert headings[1].tolist() == pytest.approx([expect], abs=1e-5)
+
+
+def test_td3_recipe_trains_with_an_async_worker(tmp_path):
+    train = recipe("td3_multimodal").train
+    cfg = config(
+        "config_multimodal",
+        [f"run_dir={tmp_path}", "collector.kind=multi_async", "collector.num_workers=1"],
+    )
+    out = train(cfg)
+    state = load_checkpoint(out["checkpoint"])
+    assert state["progress"]["frames"] == 160 and state["progress"]["updates"] > 0
+    assert set(out["results"]) == {"td3", "random"}
+    # Its exploration noise was annealed in this process (the worker reads the same buffer).
+    assert float(state["exploration"]["module.1.sigma"]) < 1.0
+
+
+def test_multi_async_batches_are_one_workers_and_follow_the_trained_weights():
+    cfg = config(
+        "config_multimodal",
+        [
+            "collector.kind=multi_async",
+            "collector.num_workers=1",
+            "collector.init_random_frames=0",
+            "model.heading=tanh",  # the expected headings below are the tanh formula's
+        ],
+    )
+    spec = T.make_model_spec(cfg)
+    env = T.make_train_env(cfg, spec, "cpu")
+    actor = make_actor(spec)
+    last = actor[0].module.head[-1]  # the final Linear: zero weights, so action = f(bias)
+    with torch.no_grad():
+        last.weight.zero_()
+        last.bias.fill_(0.1)
+    collector = T.make_collector(cfg, env, actor)
+    headings = []
+    try:
+        for i, batch in enumerate(collector):
+            assert batch.shape == (4, 10)  # one worker's env.num_envs x (frames_per_batch / 4)
+            headings.append(batch["action"].unique())
+            if i == 0:
+                with torch.no_grad():
+                    last.bias.fill_(-0.3)
+            if i == 2:
+                break
+    finally:
+        collector.shutdown()
+    k = spec.heading_scale * math.pi
+    assert headings[0].tolist() == pytest.approx([k * math.tanh(0.1)], abs=1e-5)
+    # Batch 1 was under way when the weights changed (either heading); batch 2 started after.
+    expect = math.remainder(k * math.tanh(-0.3), 2 * math.pi)
+    assert headings[2].tolist() == pytest.approx([expect], abs=1e-5)
 
 
 @pytest.mark.parametrize(

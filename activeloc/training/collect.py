@@ -1,7 +1,7 @@
 """Where the frames come from and where they are kept: the training env, the collectors
-(``collector.kind``: ``single``, ``multi_sync``, ``ray``), the replay buffer (uniform or
-prioritized, one-step or n-step transitions), and the key selection that keeps the raw beliefs
-out of both.
+(``collector.kind``: ``single``, ``multi_sync``, ``multi_async``, ``ray``), the replay buffer
+(uniform or prioritized, one-step or n-step transitions), and the key selection that keeps the
+raw beliefs out of both.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import os
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
-from torchrl.collectors import Collector, MultiSyncCollector
+from torchrl.collectors import Collector, MultiAsyncCollector, MultiSyncCollector
 from torchrl.data import (
     LazyTensorStorage,
     TensorDictPrioritizedReplayBuffer,
@@ -71,13 +71,21 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
     ``multi_sync`` runs ``collector.num_workers`` processes, each with its own batched env of
     ``env.num_envs`` envs seeded ``seed + worker``, and returns their frames together
     (``MultiSyncCollector``, the policy's weights pushed to the workers before each batch);
-    ``ray`` does the same with ``num_workers`` Ray actors (TorchRL's ``RayCollector``, synchronous,
-    one in-process ``Collector`` per actor, weights sent before each batch), on a local Ray
+    ``multi_async`` runs the same workers with ``MultiAsyncCollector``: each batch is one
+    worker's ``frames_per_batch`` frames, (num_envs, T), and that worker starts its next batch
+    before this process trains on the one it got, so collection overlaps the updates. With one
+    worker on a 2-core machine the env steps on the second core while the updates run on the
+    first. The worker reads the policy's weights as the updates change them (a CPU policy's
+    weights are shared memory), so a batch comes from weights up to one batch old and runs are
+    not bit-reproducible (off-policy recipes only, which validation enforces);
+    ``ray`` does what ``multi_sync`` does with ``num_workers`` Ray actors (TorchRL's
+    ``RayCollector``, synchronous, one in-process ``Collector`` per actor, weights sent before
+    each batch), on a local Ray
     cluster started here (``collector.ray_address: null``) or on an existing one (``auto``,
     ``ray://head:10001``), each actor reserving ``cpus_per_worker`` CPUs and
     ``gpus_per_worker`` GPUs (its env on the training device only when that is > 0, else on
-    the CPU). For both, ``env`` only gives the device, and its generator does not drive
-    collection; batches are (num_workers, num_envs, T).
+    the CPU). For the kinds with workers, ``env`` only gives the device, and its generator does
+    not drive collection; ``multi_sync`` and ``ray`` batches are (num_workers, num_envs, T).
     """
     c = cfg.collector
     kw = dict(
@@ -99,13 +107,15 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
         functools.partial(_worker_env, config, cfg.seed + i, str(env.device))
         for i in range(c.num_workers)
     ]
-    return MultiSyncCollector(
+    cls = MultiAsyncCollector if kind == "multi_async" else MultiSyncCollector
+    return cls(
         factories,
         policy,
         device=env.device,
         num_threads=cfg.num_threads,
         # Push the trained weights to the workers before every batch (a CPU policy's weights
-        # are shared memory already; a copy on another device is not).
+        # are shared memory already, so an async worker reads each update as it lands; a copy
+        # on another device is not).
         update_at_each_batch=True,
         **kw,
     )

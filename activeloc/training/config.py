@@ -34,7 +34,9 @@ LOGGER_BACKENDS = ("wandb", "csv", "tensorboard", "mlflow")
 OPTIONAL_BACKENDS = {"tensorboard": "tensorboard", "mlflow": "mlflow-skinny"}
 WANDB_MODES = ("offline", "online", "disabled")
 LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
-COLLECTOR_KINDS = ("single", "multi_sync", "ray")
+COLLECTOR_KINDS = ("single", "multi_sync", "multi_async", "ray")
+# Kinds whose batches come from weights up to one batch older than the learner's: off-policy only.
+ASYNC_KINDS = ("multi_async",)
 # collector.kind=ray fields that older configs lack: their defaults (see collect.make_collector).
 RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
 # replay_buffer fields that older configs lack: their defaults (see collect.make_replay_buffer).
@@ -135,7 +137,7 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
             f"collector.total_frames ({total}) must be >= collector.frames_per_batch ({fpb})"
         )
     check(cfg, "collector.init_random_frames", int, 0)
-    _validate_collector(cfg, fpb, n_envs)
+    _validate_collector(cfg, fpb, n_envs, algorithm)
     algorithms[algorithm].validate(cfg)
     check(cfg, "eval.every_frames", int, 1)
     check(cfg, "eval.episodes", int, 1)
@@ -170,14 +172,23 @@ def _validate_logger(cfg) -> None:
         )
 
 
-def _validate_collector(cfg, fpb: int, n_envs: int) -> None:
+def _validate_collector(cfg, fpb: int, n_envs: int, algorithm: str = "td3") -> None:
     # Older configs have no collector.kind: they mean the single in-process collector.
     kind = OmegaConf.select(cfg, "collector.kind", default="single")
     if kind not in COLLECTOR_KINDS:
         raise ConfigError(f"collector.kind must be one of {list(COLLECTOR_KINDS)}, got {kind!r}")
     if kind == "single":
         return
+    if kind in ASYNC_KINDS and algorithm not in ("td3", "sac"):
+        raise ConfigError(
+            f"collector.kind={kind} is for the off-policy recipes (td3, sac): its batches are "
+            f"collected while this process trains, with weights up to one batch old, which "
+            f"{algorithm} does not allow; "
+            f"use {'single' if algorithm == 'distill' else 'single or multi_sync'}"
+        )
     workers = check(cfg, "collector.num_workers", int, 1)
+    if kind in ASYNC_KINDS:  # each batch is one worker's (frames_per_batch of its own envs)
+        return
     if fpb % (workers * n_envs):
         raise ConfigError(
             f"collector.frames_per_batch ({fpb}) must be a multiple of collector.num_workers"

@@ -1,0 +1,8 @@
+# @package _global_
+# The TD3 image default (td3_image_vector_long's settings) with collector.kind=multi_async: one
+# worker process steps the env while this one updates (the second core of a 2-core machine), so
+# the frames come from weights up to one batch old. Does the overlap change what it learns?
+#   bash benchmarks/learned_rows.sh td3_image td3_image_async 0 checkpoint,random,greedy-local
+collector:
+  kind: multi_async
+  num_workers: 1
