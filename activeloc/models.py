@@ -74,6 +74,7 @@ OBS_KINDS = ("image", "multimodal")
 ENCODERS = ("small_cnn", "resnet34")
 IMAGE_DTYPES = ("uint8", "float32")
 HEADINGS = ("tanh", "atan2")
+ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}  # ModelSpec.activation -> the heads' class
 ACTOR_NETS = ("mlp", "target_sum")
 
 
@@ -89,6 +90,10 @@ class ModelSpec:
     latent_dim: int = 128  # c of the paper's latent l_t
     encoder_hidden: tuple = (256, 256)  # the two hidden layers of the three FC layers
     hidden: tuple = (256, 256)  # actor / critic MLP heads
+    # the heads' hidden activation: "tanh" (TorchRL's MLP default, which every network had
+    # before the field; files without it) or "relu" (the authors' TD3 networks, as Fujimoto's;
+    # the tanh is ~15% of a multimodal update on a CPU, a ReLU ~1%)
+    activation: str = "tanh"
     heading_scale: float = 1.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
     # TD3 actor's output: "tanh" (wrap(k pi tanh(u)), the paper's with k = 1) or "atan2" (two
     # outputs (x, y), heading = atan2(y, x): no seam and no saturation). Files without the
@@ -143,6 +148,8 @@ class ModelSpec:
             fail("encoder", f"one of {list(ENCODERS)}")
         if self.image_dtype not in IMAGE_DTYPES:
             fail("image_dtype", f"one of {list(IMAGE_DTYPES)}")
+        if self.activation not in ACTIVATIONS:
+            fail("activation", f"one of {list(ACTIVATIONS)}")
         for name, low in (("image_size", 8), ("latent_dim", 1), ("num_targets", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
@@ -434,6 +441,7 @@ class ImageActorNet(nn.Module):
             in_features=self.encoder.out_features,
             out_features=out_features,
             num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, image, position, *extra):
@@ -448,7 +456,10 @@ class ImageCriticNet(nn.Module):
         super().__init__()
         self.encoder = ImageStateEncoder(spec) if encoder is None else encoder
         self.head = MLP(
-            in_features=self.encoder.out_features + 2, out_features=1, num_cells=list(spec.hidden)
+            in_features=self.encoder.out_features + 2,
+            out_features=1,
+            num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, image, position, *rest):
@@ -464,6 +475,7 @@ class VectorActorNet(nn.Module):
             in_features=spec.observation_size(),
             out_features=out_features,
             num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, observation):
@@ -497,7 +509,10 @@ class TargetSumActorNet(nn.Module):
         # context: robot position, [time]
         width = self.per_target + 2 + (2 if spec.belief_stats else 0) + 2 + self.time_width
         self.score = MLP(
-            in_features=width, out_features=spec.heading_bins, num_cells=list(spec.hidden)
+            in_features=width,
+            out_features=spec.heading_bins,
+            num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
         angles = 2 * math.pi * torch.arange(spec.heading_bins) / spec.heading_bins
         self.register_buffer("directions", torch.stack((angles.cos(), angles.sin()), -1))
@@ -534,7 +549,10 @@ class VectorCriticNet(nn.Module):
     def __init__(self, spec: ModelSpec):
         super().__init__()
         self.head = MLP(
-            in_features=spec.observation_size() + 2, out_features=1, num_cells=list(spec.hidden)
+            in_features=spec.observation_size() + 2,
+            out_features=1,
+            num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, observation, action):
@@ -646,7 +664,10 @@ class ImageValueNet(nn.Module):
         super().__init__()
         self.encoder = ImageStateEncoder(spec)
         self.head = MLP(
-            in_features=self.encoder.out_features, out_features=1, num_cells=list(spec.hidden)
+            in_features=self.encoder.out_features,
+            out_features=1,
+            num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, image, position, *extra):
@@ -657,7 +678,10 @@ class VectorValueNet(nn.Module):
     def __init__(self, spec: ModelSpec):
         super().__init__()
         self.head = MLP(
-            in_features=spec.observation_size(), out_features=1, num_cells=list(spec.hidden)
+            in_features=spec.observation_size(),
+            out_features=1,
+            num_cells=list(spec.hidden),
+            activation_class=ACTIVATIONS[spec.activation],
         )
 
     def forward(self, observation):

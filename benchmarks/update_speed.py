@@ -18,6 +18,9 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
 ``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
 ``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
               actor and the twin critics, 2 encoder passes forward and 1 backward per update).
+``ours+relu``     with ``--relu``: ``ours`` (image: ``ours+shared``) with ``model.activation=relu``,
+              the heads' hidden layers as in the authors' TD3 instead of TorchRL's default tanh
+              (other networks, so its "x plain" compares it with the tanh reference).
 
 Nothing is asserted: speed is a property of the machine, and the machine is shared.
 """
@@ -176,6 +179,7 @@ def main() -> None:
     ap.add_argument("--updates", type=int, default=60, help="timed updates per repeat")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-compile", action="store_true", help="skip the compiled variant")
+    ap.add_argument("--relu", action="store_true", help="add ours+relu (model.activation=relu)")
     args = ap.parse_args()
     print(f"load: {os.getloadavg()[0]:.2f} (1 min), torch {torch.__version__}, batch {args.batch}")
 
@@ -190,6 +194,10 @@ def main() -> None:
             variants["ours+shared"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=false", "model.shared_encoder=true"])
             )
+        if args.relu:
+            over = ["optim.compile=false", "model.activation=relu"]
+            over += ["model.shared_encoder=true"] if obs == "image" else []
+            variants["ours+relu"] = ours_update(load_cfg(obs, args.batch, over))
         if not args.no_compile:
             variants["ours+compile"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=true"])
@@ -217,6 +225,9 @@ def main() -> None:
                     f"{spread:>8.0%}{first[name]:>11.2f}"
                 )
             print(f"torchrl / ours: {med['torchrl'] / med['ours']:.2f}x")
+            if "ours+relu" in med:
+                tanh = "ours+shared" if obs == "image" else "ours"
+                print(f"{tanh} / ours+relu: {med[tanh] / med['ours+relu']:.2f}x")
             if "ours+shared" in med:
                 print(
                     f"torchrl / ours+shared: {med['torchrl'] / med['ours+shared']:.2f}x, "

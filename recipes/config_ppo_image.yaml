@@ -39,6 +39,7 @@ model:  # networks (activeloc.models.ModelSpec)
   latent_dim: 128  # c, the paper's latent size
   encoder_hidden: [256, 256]  # hidden widths of the three FC layers from encoder to latent
   hidden: [256, 256]  # actor and value MLP heads
+  activation: tanh  # heads' hidden layers: tanh (all runs so far) or relu (the authors' TD3)
   heading_scale: 2.0  # heading = k pi tanh(u) sampled from a TanhNormal on [-k pi, k pi]; the env
                       # wraps it; k = 2 keeps every heading away from the tanh's saturation
   time_feature: false  # true: the remaining episode time (time_left) next to the robot position

@@ -27,6 +27,7 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
 model:  # networks (activeloc.models.ModelSpec)
   obs: multimodal  # fixed by the recipe: the actor sees the observation vector
   hidden: [256, 256]  # actor and critic MLP heads
+  activation: tanh  # heads' hidden layers: tanh (all runs so far) or relu (the authors' TD3)
   heading_scale: 2.0  # heading = wrap(k pi tanh(u)); 1 is the paper's pi tanh(u), whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
   normalize: true  # positions / L, ranges / (L sqrt 2), angle-encoded bearings / pi

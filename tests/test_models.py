@@ -7,6 +7,7 @@ import math
 import pytest
 import torch
 from tensordict import TensorDict
+from torch import nn
 from torchrl.objectives import TD3Loss
 
 from activeloc.models import (
@@ -16,6 +17,7 @@ from activeloc.models import (
     make_actor,
     make_critic,
     make_sac_actor,
+    make_value,
     robot_image,
 )
 from activeloc.transforms import BeliefImage
@@ -159,11 +161,35 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
         ({"actor_net": "target_sum", "heading": "atan2"}, "model.actor_net"),  # image
         ({"obs": "multimodal", "actor_net": "target_sum"}, "model.actor_net"),  # tanh heading
         ({"heading_bins": 2}, "model.heading_bins"),
+        ({"activation": "gelu"}, "model.activation"),
     ],
 )
 def test_model_spec_rejects_bad_values_naming_the_field(kwargs, field):
     with pytest.raises(ValueError, match=field):
         ModelSpec(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"obs": "multimodal"},
+        {"obs": "multimodal", "heading": "atan2", "actor_net": "target_sum"},
+        {"obs": "image", "image_size": 16},
+    ],
+)
+def test_the_heads_use_the_specs_activation_and_tanh_without_the_field(kwargs):
+    def head_activations(spec):
+        """The activation classes of the actor's, the critic's and the value's MLP heads (the
+        image encoder's FC trunk keeps its own ReLUs and final tanh, whatever the heads)."""
+        nets = [make_actor(spec)[0].module, make_critic(spec).module, make_value(spec).module]
+        heads = [getattr(net, "score", None) or net.head for net in nets]
+        return {type(m) for h in heads for m in h.modules() if isinstance(m, (nn.Tanh, nn.ReLU))}
+
+    relu = ModelSpec(**kwargs, activation="relu")
+    assert head_activations(relu) == {nn.ReLU}
+    old = ModelSpec.from_dict({k: v for k, v in relu.to_dict().items() if k != "activation"})
+    assert old.activation == "tanh"  # files written before the field
+    assert head_activations(old) == {nn.Tanh}
 
 
 def test_model_spec_round_trips_through_a_plain_dict():

@@ -314,7 +314,7 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
     """Load the actor of checkpoint ``path`` (any recipe's, e.g. a distilled one) into ``actor``.
 
     ``actor`` is a fresh :func:`~activeloc.models.make_actor` network for ``spec``. The saved
-    model must agree with ``spec`` on the observation, ``hidden``, ``heading``,
+    model must agree with ``spec`` on the observation, ``hidden``, ``activation``, ``heading``,
     ``heading_scale``, ``time_feature``,
     ``area_size`` and that observation's own fields (image: encoder, image size and type,
     latent, sensor, robot channel, ``belief_stats``, ``estimates``, ``vector``; multimodal:
@@ -332,7 +332,7 @@ def init_actor_from(actor, spec: ModelSpec, path) -> dict:
         saved = ModelSpec.from_dict(dict(state["model"]))
     except (TypeError, ValueError) as err:
         raise CheckpointError(f"checkpoint {str(path)!r} has an invalid model spec: {err}") from err
-    names = ("obs", "hidden", "heading", "heading_scale", "area_size", "time_feature")
+    names = ("obs", "hidden", "activation", "heading", "heading_scale", "area_size", "time_feature")
     if saved.obs == spec.obs:
         names += _ACTOR_FIELDS[spec.obs]
         if not (saved.any_num_targets and spec.any_num_targets):
