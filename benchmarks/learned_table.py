@@ -9,8 +9,9 @@ episodes (planners scored on the same problem in any file serve every experiment
 per experiment and number of targets: the actor's mean / median / p95 (mean and spread over
 seeds when there are several), the planners' means (fisher-estimate where it was scored), the
 actor's mean over the reference planner's (``lookahead`` on moving bearing targets, else
-``greedy-local``) and the reference's decision time over the actor's. Reads files
-only; nothing is run.
+``greedy-local``) and the reference's decision time over the actor's, taken from the files that
+timed both in one evaluation (the machines differ between sessions; ``~`` marks a ratio against
+the median of the planner's timings in other files). Reads files only; nothing is run.
 """
 
 from __future__ import annotations
@@ -36,8 +37,9 @@ def problem(config: dict) -> tuple:
 def load(data: Path) -> dict:
     """(experiment, m) -> {"seeds": {seed: actor result}, "planners": {name: result}}; the
     planners are those of any file evaluated on the same problem (sensor, m, motion, grid)."""
-    cells = defaultdict(lambda: {"seeds": {}, "planners": {}})
+    cells = defaultdict(lambda: {"seeds": {}, "same_run": {}, "planners": {}})
     planners = defaultdict(dict)
+    timings = defaultdict(lambda: defaultdict(list))  # problem -> planner -> ms in each file
     for path in sorted(data.glob("*_s*.json")):
         match = re.fullmatch(r"(.+)_s(\d+)", path.stem)
         if match is None:
@@ -47,17 +49,47 @@ def load(data: Path) -> dict:
         if not text.strip():  # an evaluation still running writes its JSON at the end
             print(f"skipped (empty): {path}", file=sys.stderr)
             continue
-        for res in json.loads(text):
+        results = json.loads(text)
+        for res in results:
             name = res["config"]["policy"]
             if name in ("checkpoint", "td3"):
                 cell = cells[(exp, res["config"]["num_targets"])]
                 cell["seeds"][seed] = res
                 cell["problem"] = problem(res["config"])
+                cell["same_run"][seed] = {  # the planners this file timed beside the actor
+                    r["config"]["policy"]: r
+                    for r in results
+                    if r["config"]["policy"] in PLANNERS
+                    and problem(r["config"]) == problem(res["config"])
+                }
             elif name in PLANNERS:
                 planners[problem(res["config"])][name] = res
+                timings[problem(res["config"])][name].append(res["decision_ms_per_step"])
     for cell in cells.values():
         cell["planners"] = planners.get(cell.get("problem"), {})
+        cell["planner_ms"] = timings.get(cell.get("problem"), {})
     return cells
+
+
+def speed_ratio(cell: dict, ref_name: str) -> str:
+    """The reference planner's decision time over the actor's, from the evaluations that timed
+    both (same run, same machine), averaged over seeds. Where no file of this experiment timed
+    the reference, the median of its timings in the other files on the problem (marked ~: other
+    runs, other loads, sometimes another machine)."""
+    seeds = sorted(cell["seeds"])
+    ratios = [
+        cell["same_run"][s][ref_name]["decision_ms_per_step"]
+        / cell["seeds"][s]["decision_ms_per_step"]
+        for s in seeds
+        if ref_name in cell["same_run"].get(s, {})
+    ]
+    if ratios:
+        return f"{statistics.fmean(ratios):.0f}x"
+    ref_ms = cell["planner_ms"].get(ref_name)
+    if not ref_ms:
+        return "—"
+    ms = statistics.fmean(cell["seeds"][s]["decision_ms_per_step"] for s in seeds)
+    return f"~{statistics.median(ref_ms) / ms:.0f}x"
 
 
 def _spread(values: list[float]) -> str:
@@ -85,11 +117,10 @@ def table(cells: dict) -> str:
         planners = cell["planners"]
         ref_name = reference(runs[0]["config"])
         ref = planners.get(ref_name)
-        ratio = speed = "—"
+        ratio = "—"
         if ref is not None:
             ratio = f"{statistics.fmean(mean) / ref['final_error_mean']:.2f} ({ref_name})"
-            ms = statistics.fmean(r["decision_ms_per_step"] for r in runs)
-            speed = f"{ref['decision_ms_per_step'] / ms:.0f}x"
+        speed = speed_ratio(cell, ref_name)
 
         lines.append(
             f"| {exp} | {m} | {len(runs)} | {_spread(mean)} "
