@@ -22,6 +22,7 @@ model:
   latent_dim: 128  # c, the paper's latent size (the CPU default: 16)
   heading: tanh  # the paper's actor (the CPU default: atan2 heading, time feature)
   heading_scale: 1.0  # pi tanh(u)
+  activation: relu  # the authors' actor and critic heads (the CPU default: tanh)
   time_feature: false
   vector: false  # the paper's state: the position and the latent (the CPU default adds the
   belief_stats: false  # multimodal vector; the authors' code appends the estimates:

@@ -18,6 +18,7 @@ env:
 model:  # the paper's actor and observation (the CPU default: atan2 heading, belief statistics, time feature)
   heading: tanh
   heading_scale: 1.0  # pi tanh(u)
+  activation: relu  # the authors' actor and critics (ReLU hidden layers; the CPU default: tanh)
   belief_stats: false
   time_feature: false
 
