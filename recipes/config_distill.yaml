@@ -27,7 +27,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
 model:  # networks (activeloc.models.ModelSpec): the same fields, and so weights, as the TD3 recipes'
   obs: multimodal  # multimodal (observation vector) or image (belief_image + robot_position)
   hidden: [256, 256]  # actor MLP head
-  activation: tanh  # heads' hidden layers: tanh (all runs so far) or relu (the authors' TD3)
+  activation: relu  # heads' hidden layers: relu (the TD3 recipes' default, so that init_from
+                    # takes a distilled actor as it is) or tanh (runs before 2026-12-17)
   heading: atan2  # actor output: atan2 (two outputs (x, y), as the TD3 configs, so init_from can
                   # fine-tune it) or tanh (wrap(k pi tanh u))
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)) (k = 2 has no seam at +-pi)

@@ -47,7 +47,8 @@ model:  # networks (activeloc.models.ModelSpec)
                   # here, 16 learned to 0.30-0.41 (3 seeds, 48k frames; docs/results.md)
   encoder_hidden: [256, 256]  # hidden widths of the three FC layers from encoder to latent
   hidden: [256, 256]  # actor and critic MLP heads
-  activation: tanh  # heads' hidden layers: tanh (all runs so far) or relu (the authors' TD3)
+  activation: relu  # heads' hidden layers: relu (the authors' TD3; lower error over 4-5 seeds
+                    # on one machine, docs/learning.md) or tanh (runs before 2026-12-17)
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
   time_feature: true  # the remaining episode time (time_left) next to the robot position

@@ -38,7 +38,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
 model:  # networks (activeloc.models.ModelSpec)
   obs: multimodal  # fixed by the recipe: the actor sees the observation vector
   hidden: [256, 256]  # actor and critic MLP heads
-  activation: tanh  # heads' hidden layers: tanh (all runs so far) or relu (the authors' TD3)
+  activation: relu  # heads' hidden layers: relu (the authors' TD3; lower error over 4-5 seeds
+                    # on one machine, docs/learning.md) or tanh (runs before 2026-12-17)
   heading_scale: 2.0  # heading: tanh only: wrap(k pi tanh(u)); 1 is the paper's, whose seam at
                       # +-pi saturates the tanh (a k = 1 image actor got stuck at -pi); 2 does not
   heading: atan2  # TD3 actor output: atan2 (two outputs (x, y), heading atan2(y, x): no seam, no

@@ -328,13 +328,22 @@ def test_the_paper_multimodal_config_keeps_the_papers_vector_while_the_cpu_defau
     m = paper.env.num_targets
     assert T.make_model_spec(paper).observation_size() == 2 + 4 * m  # no statistics, no time
     assert paper.env.reward == "error"
+    # the CPU default: + 6 belief statistics per target and the remaining time
+    assert T.make_model_spec(cpu).observation_size() == 2 + 10 * cpu.env.num_targets + 1
     # the authors' TD3 networks (models/td3.py): ReLU hidden layers, pi tanh(u) heading
     for name in ("config_multimodal_paper", "config_image_paper"):
         with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
             spec = T.make_model_spec(compose(config_name=name))
         assert (spec.activation, spec.heading, spec.heading_scale) == ("relu", "tanh", 1.0)
-    # the CPU default: + 6 belief statistics per target and the remaining time
-    assert T.make_model_spec(cpu).observation_size() == 2 + 10 * cpu.env.num_targets + 1
+
+
+def test_the_td3_and_distillation_defaults_share_the_relu_heads_sac_and_ppo_keep_tanh():
+    """init_from takes a distilled actor into a TD3 run only with the same heads."""
+    want = {"config_image": "relu", "config_multimodal": "relu", "config_distill": "relu"}
+    want |= {"config_sac_multimodal": "tanh", "config_ppo_image": "tanh"}
+    with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
+        got = {name: compose(config_name=name).model.activation for name in want}
+    assert got == want
 
 
 def test_mean_losses_averages_each_key_over_the_updates_that_returned_it():

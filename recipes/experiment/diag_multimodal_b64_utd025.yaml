@@ -6,3 +6,5 @@
 optim:
   batch_size: 64
   utd_ratio: 0.25
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

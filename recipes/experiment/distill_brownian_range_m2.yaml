@@ -13,3 +13,5 @@ env:
   target_motion: brownian
 dagger:
   expert: greedy-local
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

@@ -15,6 +15,7 @@ env:
   grid_size: 64
   target_motion: brownian
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   actor_net: target_sum
 dagger:
   expert: fisher-estimate

@@ -12,6 +12,7 @@ env:
   grid_size: 64
   target_motion: brownian
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   obs: image
   vector: true
   belief_stats: true

@@ -18,3 +18,5 @@ eval:
   every_frames: 3_200
 checkpoint:
   every_frames: 3_200
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

@@ -12,3 +12,5 @@ env:
   target_motion: static
 dagger:
   expert: greedy-local
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

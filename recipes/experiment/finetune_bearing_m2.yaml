@@ -13,6 +13,7 @@ env:
   grid_size: 64
   target_motion: static
 model:  # the distilled actor's fields
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   heading: atan2
   belief_stats: true
   time_feature: true

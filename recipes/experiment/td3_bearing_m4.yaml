@@ -8,3 +8,5 @@ env:
   num_targets: 4
   grid_size: 64
   target_motion: static
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

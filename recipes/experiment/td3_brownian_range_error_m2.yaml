@@ -10,3 +10,5 @@ env:
   grid_size: 64
   target_motion: brownian
   reward: error
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

@@ -5,3 +5,5 @@
 # `python recipes/td3_multimodal.py seed=3 run_dir=runs/learned/td3_default_s3` (with its own
 # final evaluation) and then scored with SKIP_TRAIN=1:
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_default 3
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

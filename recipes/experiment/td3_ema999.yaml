@@ -8,4 +8,5 @@ optim:
 checkpoint:
   keep_best: true
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained

@@ -6,3 +6,5 @@
 collector:
   kind: multi_async
   num_workers: 1
+model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)

@@ -3,6 +3,7 @@
 # default 0.25 updates per frame: twice the samples per update, the same number of updates.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_b128 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   shared_encoder: true

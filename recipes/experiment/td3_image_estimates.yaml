@@ -6,6 +6,7 @@
 # 0.36-0.39: the estimates, the cells the error is scored on, are what it lacked.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_estimates 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   shared_encoder: true

@@ -3,6 +3,7 @@
 # features beside the position and time for the critics to fit.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_latent16 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   shared_encoder: true

@@ -4,6 +4,7 @@
 # python recipes/td3_image.py of then).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_latent16_long 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   shared_encoder: true

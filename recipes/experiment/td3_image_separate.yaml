@@ -4,6 +4,7 @@
 # td3_image_shared.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_separate 1
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)

@@ -4,6 +4,7 @@
 # same update ratio and batch as the default, each update ~2x cheaper.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)

@@ -4,6 +4,7 @@
 # wall-clock with the cheaper shared-encoder update.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared_long 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)

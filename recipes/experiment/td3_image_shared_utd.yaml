@@ -3,6 +3,7 @@
 # and twice the updates per frame (0.5, the multimodal recipe's ratio), 4x the samples per frame.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_shared_utd 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   latent_dim: 128  # the image default when this ran (now 16)

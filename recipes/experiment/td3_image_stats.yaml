@@ -4,6 +4,7 @@
 # that lifted the multimodal actor), with one shared encoder (model.shared_encoder).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_stats 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true

@@ -2,6 +2,7 @@
 # td3_image_stats (shared encoder, belief statistics) with a 16-d latent (model.latent_dim).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_stats_latent16 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   shared_encoder: true
   belief_stats: true

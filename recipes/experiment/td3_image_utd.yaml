@@ -3,6 +3,7 @@
 # budget: batch 128 and 0.5 updates per frame (the default: 64 and 0.25), 4x the samples trained.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_utd 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   vector: false  # pinned: the image-only state it ran with (the default has the vector since)
   belief_stats: false
   shared_encoder: true

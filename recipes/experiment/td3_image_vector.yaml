@@ -5,6 +5,7 @@
 # (diag_multimodal_b64_utd025): does the image actor learn as well with the vector beside it?
 #   bash benchmarks/learned_rows.sh td3_image td3_image_vector 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   shared_encoder: true
   latent_dim: 16
   vector: true

@@ -6,6 +6,7 @@
 # a frozen encoder keeps the latent fixed (and skips its backward pass).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_vector_frozen 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   shared_encoder: true
   frozen_encoder: true
   latent_dim: 16

@@ -4,6 +4,7 @@
 # evaluations were still falling at 48k (0.26 / 0.25 / 0.23 / 0.22 over the last 16k frames).
 #   bash benchmarks/learned_rows.sh td3_image td3_image_vector_long 0 checkpoint,random,greedy-local
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   shared_encoder: true
   latent_dim: 16
   vector: true

@@ -3,6 +3,7 @@
 # the default's frames (144k; no belief statistics, as the default of its time, noise annealed over 120k), with checkpoint.keep_best=true.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_small_long 0
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained
   hidden: [128, 128]
 collector:

@@ -5,6 +5,7 @@
 # statistics the default, so this is the default run with keep_best.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_stats 0
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: true
 checkpoint:
   keep_best: true

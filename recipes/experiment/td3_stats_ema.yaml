@@ -4,6 +4,7 @@
 # weights over ~1,000 actor steps) and checkpoint.keep_best=true.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_stats_ema 0
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: true
 optim:
   actor_ema: 0.999

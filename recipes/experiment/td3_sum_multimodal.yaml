@@ -8,5 +8,6 @@
 #       --sensor bearing --num-targets 2 --grid-size 64 --episodes 100 --seed 0 --threads 1
 # (benchmarks/learned_rows.sh runs both and writes docs/data/learned/.)
 model:
+  activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained
   actor_net: target_sum

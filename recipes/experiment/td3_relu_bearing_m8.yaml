@@ -1,0 +1,11 @@
+# @package _global_
+# Pure TD3 (no expert) on the bearing m = 8 static cell with the default's ReLU heads: td3_bearing_m8 with
+# the current default (td3_bearing_m8 pins the tanh heads it was trained with).
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_relu_bearing_m8 0 checkpoint,random,greedy-local
+env:
+  sensor: bearing
+  num_targets: 8
+  grid_size: 64
+  target_motion: static
+model:
+  activation: relu

@@ -1,0 +1,11 @@
+# @package _global_
+# Pure TD3 (no expert) on moving range targets (Brownian, m = 2) with the default's ReLU
+# heads: td3_brownian_range_m2 with the current default (that file pins the tanh heads).
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_relu_brownian_range_m2 0 checkpoint,random,greedy-local
+env:
+  sensor: range
+  num_targets: 2
+  grid_size: 64
+  target_motion: brownian
+model:
+  activation: relu

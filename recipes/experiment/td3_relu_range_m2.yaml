@@ -1,0 +1,11 @@
+# @package _global_
+# Pure TD3 (no expert) on the range m = 2 static cell with the default's ReLU heads: td3_range_m2 with
+# the current default (td3_range_m2 pins the tanh heads it was trained with).
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_relu_range_m2 0 checkpoint,random,greedy-local
+env:
+  sensor: range
+  num_targets: 2
+  grid_size: 64
+  target_motion: static
+model:
+  activation: relu
