@@ -18,9 +18,13 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
 ``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
 ``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
               actor and the twin critics, 2 encoder passes forward and 1 backward per update).
-``ours+relu``     with ``--relu``: ``ours`` (image: ``ours+shared``) with ``model.activation=relu``,
-              the heads' hidden layers as in the authors' TD3 instead of TorchRL's default tanh
-              (other networks, so its "x plain" compares it with the tanh reference).
+``ours+tanh``     with ``--tanh``: ``ours`` (image: ``ours+shared``) with ``model.activation=tanh``,
+              the heads' hidden layers of every run before 2026-12-17 (TorchRL's MLP default)
+              instead of the default ReLU (other networks, so its "x plain" compares it with
+              the ReLU reference).
+
+Each table ends with the update's arithmetic: its GFLOP (counted on ``plain``) and the
+milliseconds they take at the rate this core reaches on a matmul of the heads' shape.
 
 Nothing is asserted: speed is a property of the machine, and the machine is shared.
 """
@@ -164,6 +168,30 @@ def ours_update(cfg):
     return spec, T.td3.TD3Update(cfg, spec, loss, optim)
 
 
+def arithmetic_floor(update, sample, delay: int, batch: int, width: int) -> str:
+    """The update's floating-point work (torch's FlopCounterMode over ``delay`` updates, so one
+    actor step among them) and what it costs at this core's rate for a matmul of the heads'
+    shape (batch x width x width): the time no implementation of these networks goes below."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    counter = FlopCounterMode(display=False)
+    with counter:
+        time_updates(update, sample, delay, delay)
+    flops = counter.get_total_flops() / delay
+    a, b = torch.randn(batch, width), torch.randn(width, width)
+    for _ in range(50):
+        a @ b
+    n = 400
+    tic = time.perf_counter()
+    for _ in range(n):
+        a @ b
+    rate = 2 * batch * width * width * n / (time.perf_counter() - tic)
+    return (
+        f"arithmetic: {flops / 1e9:.3f} GFLOP per update, {flops / rate * 1e3:.2f} ms at this "
+        f"core's {rate / 1e9:.1f} GFLOP/s ({batch} x {width} x {width} matmul)"
+    )
+
+
 def time_updates(update, sample, n: int, delay: int) -> float:
     tic = time.perf_counter()
     for i in range(n):
@@ -179,7 +207,7 @@ def main() -> None:
     ap.add_argument("--updates", type=int, default=60, help="timed updates per repeat")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-compile", action="store_true", help="skip the compiled variant")
-    ap.add_argument("--relu", action="store_true", help="add ours+relu (model.activation=relu)")
+    ap.add_argument("--tanh", action="store_true", help="add ours+tanh (model.activation=tanh)")
     args = ap.parse_args()
     print(f"load: {os.getloadavg()[0]:.2f} (1 min), torch {torch.__version__}, batch {args.batch}")
 
@@ -194,10 +222,10 @@ def main() -> None:
             variants["ours+shared"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=false", "model.shared_encoder=true"])
             )
-        if args.relu:
-            over = ["optim.compile=false", "model.activation=relu"]
+        if args.tanh:
+            over = ["optim.compile=false", "model.activation=tanh"]
             over += ["model.shared_encoder=true"] if obs == "image" else []
-            variants["ours+relu"] = ours_update(load_cfg(obs, args.batch, over))
+            variants["ours+tanh"] = ours_update(load_cfg(obs, args.batch, over))
         if not args.no_compile:
             variants["ours+compile"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=true"])
@@ -225,9 +253,11 @@ def main() -> None:
                     f"{spread:>8.0%}{first[name]:>11.2f}"
                 )
             print(f"torchrl / ours: {med['torchrl'] / med['ours']:.2f}x")
-            if "ours+relu" in med:
-                tanh = "ours+shared" if obs == "image" else "ours"
-                print(f"{tanh} / ours+relu: {med[tanh] / med['ours+relu']:.2f}x")
+            width = base.model.hidden[0]
+            print(arithmetic_floor(variants["plain"][1], sample, delay, args.batch, width))
+            if "ours+tanh" in med:
+                relu = "ours+shared" if obs == "image" else "ours"
+                print(f"ours+tanh / {relu}: {med['ours+tanh'] / med[relu]:.2f}x")
             if "ours+shared" in med:
                 print(
                     f"torchrl / ours+shared: {med['torchrl'] / med['ours+shared']:.2f}x, "
