@@ -76,39 +76,42 @@ def test_the_exported_actor_is_the_sac_actors_deterministic_policy():
     assert (sampled - mean).abs().max() > 1e-3  # the stochastic actor does explore
 
 
-def test_td3_multimodal_with_two_collector_processes(tmp_path):
+@pytest.mark.parametrize("kind, workers", [("multi_sync", 2), ("multi_async", 1)])
+def test_td3_multimodal_with_collector_processes(tmp_path, kind, workers):
     train = recipe("td3_multimodal").train
     cfg = config(
         "config_multimodal",
-        [f"run_dir={tmp_path}", "collector.kind=multi_sync", "collector.num_workers=2"],
+        [f"run_dir={tmp_path}", f"collector.kind={kind}", f"collector.num_workers={workers}"],
     )
     out = train(cfg)
     state = load_checkpoint(out["checkpoint"])
     assert state["progress"]["frames"] == 160 and state["progress"]["updates"] > 0
     assert set(out["results"]) == {"td3", "random"}
+    # Its exploration noise was annealed in this process (the workers read the same module).
+    assert float(state["exploration"]["module.1.sigma"]) < 1.0
     env = make_env("multimodal", grid_size=16, num_targets=2, max_steps=10)  # the time feature's
     policy = load_actor(out["checkpoint"], env)
     assert policy.spec.obs == "multimodal"
 
 
-def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
-    cfg = config(
-        "config_multimodal",
-        [
-            "collector.kind=multi_sync",
-            "collector.num_workers=2",
-            "collector.init_random_frames=0",
-            "model.heading=tanh",  # the expected headings below are the tanh formula's
-        ],
-    )
+def _constant_heading_collector(kind: str, workers: int):
+    """A tanh-heading actor whose action is a function of its last bias only (zero weights,
+    bias 0.1), and a collector of ``kind`` with ``workers`` workers around it."""
+    overrides = [f"collector.kind={kind}", f"collector.num_workers={workers}"]
+    overrides += ["collector.init_random_frames=0", "model.heading=tanh"]  # the tanh formula
+    cfg = config("config_multimodal", overrides)
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
     actor = make_actor(spec)
-    last = actor[0].module.head[-1]  # the final Linear: zero weights, so action = f(bias)
+    last = actor[0].module.head[-1]  # the final Linear
     with torch.no_grad():
         last.weight.zero_()
         last.bias.fill_(0.1)
-    collector = T.make_collector(cfg, env, actor)
+    return spec.heading_scale * math.pi, last, T.make_collector(cfg, env, actor)
+
+
+def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
+    k, last, collector = _constant_heading_collector("multi_sync", 2)
     headings = []
     try:
         for i, batch in enumerate(collector):
@@ -122,44 +125,13 @@ def test_multi_sync_workers_get_the_trained_weights_and_their_own_seeds():
                 break
     finally:
         collector.shutdown()
-    k = spec.heading_scale * math.pi
     assert headings[0].tolist() == pytest.approx([k * math.tanh(0.1)], abs=1e-5)
     expect = math.remainder(k * math.tanh(-0.3), 2 * math.pi)
     assert headings[1].tolist() == pytest.approx([expect], abs=1e-5)
 
 
-def test_td3_recipe_trains_with_an_async_worker(tmp_path):
-    train = recipe("td3_multimodal").train
-    cfg = config(
-        "config_multimodal",
-        [f"run_dir={tmp_path}", "collector.kind=multi_async", "collector.num_workers=1"],
-    )
-    out = train(cfg)
-    state = load_checkpoint(out["checkpoint"])
-    assert state["progress"]["frames"] == 160 and state["progress"]["updates"] > 0
-    assert set(out["results"]) == {"td3", "random"}
-    # Its exploration noise was annealed in this process (the worker reads the same buffer).
-    assert float(state["exploration"]["module.1.sigma"]) < 1.0
-
-
 def test_multi_async_batches_are_one_workers_and_follow_the_trained_weights():
-    cfg = config(
-        "config_multimodal",
-        [
-            "collector.kind=multi_async",
-            "collector.num_workers=1",
-            "collector.init_random_frames=0",
-            "model.heading=tanh",  # the expected headings below are the tanh formula's
-        ],
-    )
-    spec = T.make_model_spec(cfg)
-    env = T.make_train_env(cfg, spec, "cpu")
-    actor = make_actor(spec)
-    last = actor[0].module.head[-1]  # the final Linear: zero weights, so action = f(bias)
-    with torch.no_grad():
-        last.weight.zero_()
-        last.bias.fill_(0.1)
-    collector = T.make_collector(cfg, env, actor)
+    k, last, collector = _constant_heading_collector("multi_async", 1)
     headings = []
     try:
         for i, batch in enumerate(collector):
@@ -172,7 +144,6 @@ def test_multi_async_batches_are_one_workers_and_follow_the_trained_weights():
                 break
     finally:
         collector.shutdown()
-    k = spec.heading_scale * math.pi
     assert headings[0].tolist() == pytest.approx([k * math.tanh(0.1)], abs=1e-5)
     # Batch 1 was under way when the weights changed (either heading); batch 2 started after.
     expect = math.remainder(k * math.tanh(-0.3), 2 * math.pi)
