@@ -364,31 +364,31 @@ class TD3Update:
         action = self.max_action * torch.tanh(out)
         return wrap_angle(action) if self.wrap else action
 
+    @staticmethod
+    def _per_critic(params: dict) -> list[dict]:
+        """The stacked twin parameters as one dict of views per critic. ``unbind`` and not
+        ``v[i]``: its backward stacks the critics' gradients in one op, where each ``select``
+        backward fills a zero tensor of the whole stack (12% of a multimodal update)."""
+        names, stacks = list(params), [v.unbind(0) for v in params.values()]
+        return [dict(zip(names, views, strict=True)) for views in zip(*stacks, strict=True)]
+
     def _twin_q(self, params, obs, action) -> torch.Tensor:
         """(2, *B) values of both critics, each called on its slice of the stacked parameters.
 
         A loop, not TD3Loss's vmap: vmap of the image critic's convolutions measured ~25%
         slower on the CPU, and for the MLP the two are even.
         """
+        call = torch.func.functional_call
         return torch.stack(
-            [
-                torch.func.functional_call(
-                    self.critic_net, {k: v[i] for k, v in params.items()}, (*obs, action)
-                )
-                for i in range(self.num_critics)
-            ]
+            [call(self.critic_net, p, (*obs, action)) for p in self._per_critic(params)]
         ).squeeze(-1)
 
     def _twin_q_heads(self, params, state, action) -> torch.Tensor:
         """(2, *B) values of both critic heads on encoder features (shared encoder)."""
         x = torch.cat((state, _action_features(action)), -1)
+        call = torch.func.functional_call
         return torch.stack(
-            [
-                torch.func.functional_call(
-                    self.critic_head, {k: v[i] for k, v in params.items()}, (x,)
-                )
-                for i in range(self.num_critics)
-            ]
+            [call(self.critic_head, p, (x,)) for p in self._per_critic(params)]
         ).squeeze(-1)
 
     def _distance(self, pred, target) -> torch.Tensor:
@@ -449,15 +449,19 @@ class TD3Update:
         anchor, the mean ``1 - cos`` between the actor's and the anchor's headings. With a
         shared encoder the actor's head reads ``state``, the features of :meth:`critic_step`
         (the encoder before that step's update, as DrQ-v2 encodes once per update)."""
+        # The first critic alone scores the actor (TD3), so only it runs here: calling both and
+        # keeping [0] would also run the second critic backward, on zero gradients.
+        call = torch.func.functional_call
         if self.shared:
-            critic = {k: v.detach() for k, v in self.critic_head_params.items()}
-            out = torch.func.functional_call(self.actor_head, self.actor_head_params, (state,))
+            critic = self._per_critic({k: v.detach() for k, v in self.critic_head_params.items()})
+            out = call(self.actor_head, self.actor_head_params, (state,))
             action = self._heading(out)
-            q = self._twin_q_heads(critic, state, action)[0]
+            x = torch.cat((state, _action_features(action)), -1)
+            q = call(self.critic_head, critic[0], (x,)).squeeze(-1)
         else:
-            critic = {k: v.detach() for k, v in self.critic_params.items()}
+            critic = self._per_critic({k: v.detach() for k, v in self.critic_params.items()})
             action = self._action(self.actor_params, obs)
-            q = self._twin_q(critic, obs, action)[0]
+            q = call(self.critic_net, critic[0], (*obs, action)).squeeze(-1)
         a_loss = -q.mean()
         away = None
         if self.anchor_params is not None:
