@@ -92,7 +92,8 @@ class ModelSpec:
     hidden: tuple = (256, 256)  # actor / critic MLP heads
     # the heads' hidden activation: "tanh" (TorchRL's MLP default, which every network had
     # before the field; files without it) or "relu" (the authors' TD3 networks, as Fujimoto's;
-    # the tanh is ~15% of a multimodal update on a CPU, a ReLU ~1%)
+    # the recipes' default since 2026-12-17). Their cost depends on the CPU: tanh was ~16% of a
+    # multimodal update on one machine, as cheap as ReLU on another (docs/learning.md)
     activation: str = "tanh"
     heading_scale: float = 1.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
     # TD3 actor's output: "tanh" (wrap(k pi tanh(u)), the paper's with k = 1) or "atan2" (two

@@ -171,7 +171,8 @@ def ours_update(cfg):
 def arithmetic_floor(update, sample, delay: int, batch: int, width: int) -> str:
     """The update's floating-point work (torch's FlopCounterMode over ``delay`` updates, so one
     actor step among them) and what it costs at this core's rate for a matmul of the heads'
-    shape (batch x width x width): the time no implementation of these networks goes below."""
+    shape (batch x width x width): roughly the least time these networks' matmuls take (other
+    shapes run at other rates, and only matmuls and convolutions are counted)."""
     from torch.utils.flop_counter import FlopCounterMode
 
     counter = FlopCounterMode(display=False)

@@ -318,7 +318,6 @@ class TD3Update:
             loss.target_actor_network_params, ("module", "0", "module")
         )
         self.critic_params = _net_params(loss.qvalue_network_params, ("module",))
-        self.num_critics = loss.num_qvalue_nets
         self.target_critic_params = _net_params(loss.target_qvalue_network_params, ("module",))
         # SoftUpdate lerps every tensor of the loss's parameter tensordicts (buffers included).
         self._sources, self._targets = [], []
@@ -450,18 +449,19 @@ class TD3Update:
         shared encoder the actor's head reads ``state``, the features of :meth:`critic_step`
         (the encoder before that step's update, as DrQ-v2 encodes once per update)."""
         # The first critic alone scores the actor (TD3), so only it runs here: calling both and
-        # keeping [0] would also run the second critic backward, on zero gradients.
+        # keeping [0] would also run the second critic backward, on zero gradients. Its
+        # parameters are detached, so no gradient goes back through the slice.
         call = torch.func.functional_call
         if self.shared:
-            critic = self._per_critic({k: v.detach() for k, v in self.critic_head_params.items()})
+            first = {k: v[0].detach() for k, v in self.critic_head_params.items()}
             out = call(self.actor_head, self.actor_head_params, (state,))
             action = self._heading(out)
             x = torch.cat((state, _action_features(action)), -1)
-            q = call(self.critic_head, critic[0], (x,)).squeeze(-1)
+            q = call(self.critic_head, first, (x,)).squeeze(-1)
         else:
-            critic = self._per_critic({k: v.detach() for k, v in self.critic_params.items()})
+            first = {k: v[0].detach() for k, v in self.critic_params.items()}
             action = self._action(self.actor_params, obs)
-            q = call(self.critic_net, critic[0], (*obs, action)).squeeze(-1)
+            q = call(self.critic_net, first, (*obs, action)).squeeze(-1)
         a_loss = -q.mean()
         away = None
         if self.anchor_params is not None:
