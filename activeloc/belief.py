@@ -47,6 +47,16 @@ __all__ = [
 _TINY = torch.finfo(torch.float32).tiny
 
 
+def _exp_floor(dtype: torch.dtype) -> int:
+    """The least log-value whose ``exp`` is a normal float of ``dtype`` (-87 for float32).
+
+    torch's CPU ``exp`` takes a slow path for inputs whose result underflows (2-3x the time of
+    the whole pass on a belief whose cells are mostly below -87, as beliefs are after a few
+    steps), so the passes below clamp at this floor first: such a cell then weighs exp(-87) =
+    1.6e-38 instead of 0, against a maximal cell of weight 1."""
+    return math.ceil(math.log(torch.finfo(dtype).tiny))
+
+
 def cell_centers(grid_size: int, area_size: float, device=None, dtype=torch.float32):
     """Cell-centre coordinates (G,) along one axis: ``(i + 0.5) L / G``."""
     cell = area_size / grid_size
@@ -111,7 +121,10 @@ def estimate(log_belief: torch.Tensor, area_size: float, method: str = "argmax")
         return _cell_centres(row, col, cell, log_belief.dtype)
     coords = torch.arange(G, device=log_belief.device, dtype=log_belief.dtype)
     if method == "mean":
-        w = (log_belief - log_belief.amax(dim=(-2, -1), keepdim=True)).exp()
+        w = (log_belief - log_belief.amax(dim=(-2, -1), keepdim=True)).clamp_min_(
+            _exp_floor(log_belief.dtype)
+        )
+        w = w.exp_()
         offset = 0.5
     elif method == "corner":
         w = (log_belief == log_belief.amax(dim=(-2, -1), keepdim=True)).to(log_belief.dtype)
@@ -146,12 +159,13 @@ def entropy(log_belief: torch.Tensor) -> torch.Tensor:
     """Entropy (nats) of each normalized histogram: (*B, m, G, G) -> (*B, m).
 
     With ``h = exp(l - max l)`` and ``Z = sum h``, ``H = log Z - sum_v h(v) (l(v) - max l) / Z``:
-    one ``exp`` pass and no ``log p``; cells where ``h`` underflows to 0 add 0 (the limit of
-    ``p log p``; the filter's log-likelihoods are finite, so no ``0 * inf``). 0 for a single
+    one ``exp`` pass and no ``log p``. Cells below :func:`_exp_floor` (``l - max l < -87`` in
+    float32) count at the floor, where they add ``87 * 1.6e-38`` each, 0 to rounding (the limit
+    of ``p log p``; clamped first, so even a ``-inf`` cell adds no ``0 * inf``). 0 for a single
     cell, ``log G^2`` for the uniform histogram.
     """
     flat = log_belief.flatten(-2)
-    shifted = flat - flat.amax(-1, keepdim=True)
+    shifted = (flat - flat.amax(-1, keepdim=True)).clamp_min_(_exp_floor(flat.dtype))
     h = shifted.exp()
     z = h.sum(-1)
     return z.log() - (h * shifted).sum(-1) / z
@@ -174,7 +188,7 @@ def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     G = log_belief.shape[-1]
     coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
     top = log_belief.amax((-2, -1), keepdim=True)  # (*B, m, 1, 1)
-    h = (log_belief - top).exp_()  # the sums below are divided by z, not h itself
+    h = (log_belief - top).clamp_min_(_exp_floor(log_belief.dtype)).exp_()  # sums / z, not h
     hy = h.sum(-1)  # (*B, m, G): unnormalized marginal of y (rows)
     z = hy.sum(-1)  # (*B, m), >= 1 (the maximal cell is exp(0))
     py, px = hy / z.unsqueeze(-1), h.sum(-2) / z.unsqueeze(-1)
@@ -446,8 +460,7 @@ def _image_mean(lb: torch.Tensor) -> torch.Tensor:
     # Clamped at log(tiny): torch's CPU exp is far slower on inputs whose result underflows, and
     # most cells of a belief are below -87 after a few steps; the image, whose maximum is >= 1,
     # changes by less than m G^2 * 1.2e-38.
-    floor = math.ceil(math.log(torch.finfo(lb.dtype).tiny))
-    img = lb.clamp_min(floor).exp_().sum(-3)
+    img = lb.clamp_min(_exp_floor(lb.dtype)).exp_().sum(-3)
     return img.mean(dim=(-2, -1)) / img.amax(dim=(-2, -1))
 
 
