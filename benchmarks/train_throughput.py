@@ -10,7 +10,10 @@ Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env,
 single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
 ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase by
 phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` update),
-``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says),
+``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says, the
+gradients as ``optim.backward`` says, the samples drawn as ``replay_buffer.sample_per_batch``
+says: the recipe's defaults), ``ours+autograd`` (``optim.backward=autograd`` and one draw
+per update, as every run before 2026-12-17),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
 ``model.shared_encoder=true``). ``--collector`` runs each impl with each ``collector.kind``:
 ``single`` (the default: the env steps in this process, between the updates) or
@@ -53,10 +56,16 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int, kind: str = "
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
     over = [*SEPARATE[obs], *overrides]  # an encoder per network unless ours+shared
     over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
-    if impl == "torchrl":
-        over += ["optim.fused=false", "optim.compile=false"]
+    if impl == "torchrl":  # the base commit: one buffer draw per update
+        over += ["optim.fused=false", "optim.compile=false", "replay_buffer.sample_per_batch=false"]
+    elif impl == "ours+autograd":  # the update and sampling of every run before 2026-12-17
+        over += [
+            "optim.compile=false",
+            "optim.backward=autograd",
+            "replay_buffer.sample_per_batch=false",
+        ]
     elif impl == "ours+compile":
-        over += ["optim.compile=true"]
+        over += ["optim.compile=true", "optim.backward=autograd"]
     elif impl == "ours+shared":
         over += ["optim.compile=false", "model.shared_encoder=true"]
     else:
@@ -92,10 +101,13 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int, kind: str = "
         t_sample = t_update = 0.0
         losses = []
         if i >= warmup - 1:  # the last warm-up batch compiles / warms the update, untimed
-            for _ in range(max(1, round(cfg.optim.utd_ratio * batch.numel()))):
+            samples = T.replay_samples(cfg, buffer, max(1, round(cfg.optim.utd_ratio * fpb)))
+            while True:
                 a = time.perf_counter()
-                sample = buffer.sample()
+                sample = next(samples, None)
                 b = time.perf_counter()
+                if sample is None:
+                    break
                 n_updates += 1
                 losses.append(update(sample, n_updates % cfg.optim.policy_update_delay == 0))
                 t_sample += b - a
@@ -128,7 +140,7 @@ def main() -> None:
         "--impl",
         nargs="+",
         default=["torchrl", "ours"],
-        choices=["torchrl", "ours", "ours+compile", "ours+shared"],
+        choices=["torchrl", "ours", "ours+autograd", "ours+compile", "ours+shared"],
     )
     ap.add_argument(
         "--collector",

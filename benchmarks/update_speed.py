@@ -14,7 +14,10 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
 ``plain``     the reference: the same networks written as plain modules (two critic copies, no
               vmap, no tensordict), Adam, ``torch._foreach_lerp_`` targets. Written here.
 ``ours``      :class:`activeloc.training.td3.TD3Update` (the recipe's update), Adam as the
-              recipe builds it (``optim.fused``).
+              recipe builds it (``optim.fused``), the gradients as ``optim.backward`` says
+              (multimodal: ``analytic``, written-out matmuls; image: ``autograd``).
+``ours+autograd``  multimodal only: ``ours`` with ``optim.backward=autograd`` (the update of
+              every run before 2026-12-17).
 ``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
 ``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
               actor and the twin critics, 2 encoder passes forward and 1 backward per update).
@@ -219,6 +222,10 @@ def main() -> None:
             "plain": plain_update(base),
             "ours": ours_update(load_cfg(obs, args.batch, ["optim.compile=false"])),
         }
+        if obs == "multimodal":  # autograd's backward instead of the written-out one
+            variants["ours+autograd"] = ours_update(
+                load_cfg(obs, args.batch, ["optim.compile=false", "optim.backward=autograd"])
+            )
         if obs == "image":  # one encoder for the actor and the twin critics
             variants["ours+shared"] = ours_update(
                 load_cfg(obs, args.batch, ["optim.compile=false", "model.shared_encoder=true"])
@@ -228,9 +235,8 @@ def main() -> None:
             over += ["model.shared_encoder=true"] if obs == "image" else []
             variants["ours+tanh"] = ours_update(load_cfg(obs, args.batch, over))
         if not args.no_compile:
-            variants["ours+compile"] = ours_update(
-                load_cfg(obs, args.batch, ["optim.compile=true"])
-            )
+            over = ["optim.compile=true", "optim.backward=autograd"]  # compiles autograd's
+            variants["ours+compile"] = ours_update(load_cfg(obs, args.batch, over))
         delay = base.optim.policy_update_delay
         sample = random_batch(variants["torchrl"][0], args.batch)
         for threads in args.threads:
@@ -254,6 +260,8 @@ def main() -> None:
                     f"{spread:>8.0%}{first[name]:>11.2f}"
                 )
             print(f"torchrl / ours: {med['torchrl'] / med['ours']:.2f}x")
+            if "ours+autograd" in med:
+                print(f"ours+autograd / ours: {med['ours+autograd'] / med['ours']:.2f}x")
             width = base.model.hidden[0]
             print(arithmetic_floor(variants["plain"][1], sample, delay, args.batch, width))
             if "ours+tanh" in med:

@@ -88,6 +88,9 @@ replay_buffer:
                       # weighted by priority_weight and |Q - target| is written back as priority
   alpha: 0.6  # prioritized: priority exponent (0: uniform)
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
+  sample_per_batch: true  # uniform replay: a collected batch's updates draw their samples in one
+                          # call (same distribution, a quarter of the time); false: one draw per
+                          # update (every run before 2026-12-17); prioritized replay: always one
 
 optim:
   batch_size: 64  # transitions per update (the CNN updates dominate the CPU time)
@@ -107,6 +110,8 @@ optim:
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)
   compile: false  # true: torch.compile the critic and actor steps (see docs/learning.md)
+  backward: autograd  # torch's backward; analytic (td3_multimodal's default) covers only the
+                      # vector networks' MLPs, not the image encoder
 
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start

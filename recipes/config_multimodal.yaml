@@ -73,6 +73,9 @@ replay_buffer:
                       # weighted by priority_weight and |Q - target| is written back as priority
   alpha: 0.6  # prioritized: priority exponent (0: uniform)
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
+  sample_per_batch: true  # uniform replay: a collected batch's updates draw their samples in one
+                          # call (same distribution, a quarter of the time); false: one draw per
+                          # update (every run before 2026-12-17); prioritized replay: always one
 
 optim:
   batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)
@@ -92,6 +95,9 @@ optim:
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)
   compile: false  # true: torch.compile the critic and actor steps (see docs/learning.md)
+  backward: analytic  # analytic: the MLPs' gradients as written-out matmuls, both critics in one
+                      # batched call (equal to autograd's to float rounding, ~1.5x faster
+                      # updates on a CPU); autograd: torch's backward (every run before 2026-12-17)
 
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start

@@ -92,9 +92,9 @@ def train(cfg) -> dict:
         metrics = {}
         if len(buffer) >= max(cfg.optim.learning_starts, cfg.optim.batch_size):
             losses = []
-            for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
+            num_updates = max(1, round(cfg.optim.utd_ratio * frames))
+            for sample in T.replay_samples(cfg, buffer, num_updates):  # one draw (uniform replay)
                 progress["updates"] += 1
-                sample = buffer.sample()
                 losses.append(update(sample))
                 # SACLoss weighted its critic loss by priority_weight and wrote |Q - target|
                 T.update_priorities(buffer, sample, sample["td_error"])

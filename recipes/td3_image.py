@@ -99,10 +99,10 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
         if len(buffer) >= max(cfg.optim.learning_starts, cfg.optim.batch_size):
             losses = []
             train_actor = not T.td3.actor_frozen(cfg, progress["frames"])  # critic warm-up
-            for _ in range(max(1, round(cfg.optim.utd_ratio * frames))):
+            num_updates = max(1, round(cfg.optim.utd_ratio * frames))
+            for sample in T.replay_samples(cfg, buffer, num_updates):  # one draw (uniform replay)
                 progress["updates"] += 1
                 update_actor = progress["updates"] % cfg.optim.policy_update_delay == 0
-                sample = buffer.sample()
                 out = update(sample, update_actor, train_actor)
                 if average is not None and update_actor and train_actor:
                     average.step()

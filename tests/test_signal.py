@@ -470,6 +470,44 @@ def test_prioritized_replay_weights_samples_and_follows_updated_priorities():
     T.update_priorities(uniform, uniform.sample(4), torch.ones(4))  # a no-op, no error
 
 
+@pytest.mark.parametrize("per_batch", [True, False])
+def test_replay_samples_of_a_batch_are_stored_transitions_of_the_batch_size(per_batch):
+    cfg = _cfg(
+        [
+            "optim.batch_size=8",
+            "replay_buffer.size=100",
+            f"replay_buffer.sample_per_batch={per_batch}",
+        ]
+    )
+    buffer = T.make_replay_buffer(cfg, "cpu")
+    buffer.extend(_hand_batch(0, length=16, end_at=99))
+    calls = []
+    sample = buffer.sample
+    buffer.sample = lambda *a, **k: calls.append(k.get("batch_size")) or sample(*a, **k)
+    samples = list(T.replay_samples(cfg, buffer, 5))
+    assert len(samples) == 5 and all(s.shape == (8,) for s in samples)
+    assert calls == ([40] if per_batch else [None] * 5)  # one draw, or one per update
+    for s in samples:  # each row a stored transition: next observation = observation + 0.5
+        torch.testing.assert_close(s["next", "observation"], s["observation"] + 0.5)
+        assert ((s["observation"] >= 0) & (s["observation"] < 16)).all()
+    # the one draw covers the buffer as separate draws do (uniform, with replacement)
+    seen = torch.cat([s["observation"].view(-1) for s in T.replay_samples(cfg, buffer, 50)])
+    assert seen.unique().numel() == 16
+
+
+def test_prioritized_replay_samples_each_update_after_the_last_priorities():
+    cfg = _cfg(["replay_buffer.prioritized=true", "optim.batch_size=64", "replay_buffer.size=100"])
+    buffer = T.make_replay_buffer(cfg, "cpu")
+    buffer.extend(_hand_batch(0, length=16, end_at=99))
+    samples = T.replay_samples(cfg, buffer, 2)  # sample_per_batch: true is ignored here
+    first = next(samples)
+    hot = first["index"][0].item()
+    err = torch.where(first["index"] == hot, 100.0, 1e-6)
+    T.update_priorities(buffer, first, err)
+    second = next(samples)  # drawn after the priorities changed
+    assert (second["index"] == hot).float().mean() > 0.9
+
+
 @pytest.mark.parametrize(
     "override, message",
     [

@@ -461,3 +461,114 @@ def test_shared_encoder_is_refused_where_it_has_no_meaning():
     cfg.model.shared_encoder = True
     with pytest.raises(T.ConfigError, match="model.shared_encoder must be false for ppo"):
         T.validate_config(cfg, obs="image", algorithm="ppo")
+
+
+# ---- optim.backward=analytic: the same update with the gradients written out
+ANALYTIC_CASES = [
+    ({"heading": "atan2"}, {}),
+    ({"heading": "atan2", "activation": "tanh"}, {"loss_function": "smooth_l1"}),
+    ({"heading": "tanh", "heading_scale": 1.0}, {"loss_function": "l1"}),
+    ({"heading": "tanh", "heading_scale": 2.0, "activation": "relu"}, {}),
+]
+
+
+@pytest.mark.parametrize("model, optim", ANALYTIC_CASES)
+def test_analytic_update_matches_the_autograd_update(model, optim):
+    """Same seed, same samples: the same losses, td errors, parameters and targets as the
+    autograd update (itself equal to TD3Loss, above), over critic and actor steps."""
+    runs = [setup("multimodal", model, {**optim, "backward": b}) for b in ("autograd", "analytic")]
+    updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in runs]
+    assert not updates[0].analytic and updates[1].analytic
+    td = sample(runs[0][1])
+    for step in range(6):
+        outs = []
+        for update in updates:
+            torch.manual_seed(200 + step)
+            outs.append(update(td, step % 2 == 1))
+        assert outs[0].keys() == outs[1].keys()
+        for key in outs[0]:
+            torch.testing.assert_close(outs[1][key], outs[0][key], atol=1e-5, rtol=1e-5)
+    assert_states_close(runs[0][3], runs[1][3], atol=1e-5)
+    # Adam's state too (the checkpoint holds it): same moments after the same gradients
+    for name in ("actor", "critic"):
+        a, b = (r[5][name].state_dict()["state"] for r in runs)
+        for i in a:
+            for key in ("exp_avg", "exp_avg_sq"):
+                torch.testing.assert_close(b[i][key], a[i][key], atol=1e-6, rtol=1e-4)
+
+
+def test_analytic_update_matches_torchrl_td3_loss():
+    ref = setup("multimodal", {"heading_scale": 2.0})
+    ours = setup("multimodal", {"heading_scale": 2.0}, {"backward": "analytic"})
+    update = T.td3.TD3Update(ours[0], ours[1], ours[3], ours[5])
+    td = sample(ref[1])
+    for step in range(4):
+        torch.manual_seed(100 + step)
+        want = T.td3.torchrl_update(ref[3], ref[4], ref[5])(td, step % 2 == 1)
+        torch.manual_seed(100 + step)
+        got = update(td, step % 2 == 1)
+        for key in want:
+            torch.testing.assert_close(got[key], want[key], atol=1e-5, rtol=1e-5)
+    assert_states_close(ref[3], ours[3], atol=1e-5)
+
+
+def test_analytic_update_with_priority_weights_and_an_anchor():
+    """The weighted critic loss and the TD3+BC actor term, against the autograd update."""
+    runs, updates = [], []
+    for backward in ("autograd", "analytic"):
+        cfg, spec, actor, loss, _, optim = setup(
+            "multimodal", {"heading": "atan2"}, {"bc_coef": 0.8, "backward": backward}
+        )
+        torch.manual_seed(5)
+        anchor = T.td3.make_anchor(cfg, make_actor(spec), None)
+        runs.append(loss)
+        updates.append(T.td3.TD3Update(cfg, spec, loss, optim, anchor))
+    td = sample(spec)
+    td["priority_weight"] = torch.linspace(0.1, 2.0, td.shape[0])
+    for step in range(4):
+        outs = []
+        for update in updates:
+            torch.manual_seed(step)
+            outs.append(update(td, update_actor=True))
+        assert outs[1]["train/anchor_heading_loss"] > 0.05
+        for key in outs[0]:
+            torch.testing.assert_close(outs[1][key], outs[0][key], atol=1e-5, rtol=1e-5)
+    assert_states_close(runs[0], runs[1], atol=1e-5)
+
+
+def test_analytic_frozen_actor_moves_only_the_critics_and_targets():
+    cfg, spec, actor, loss, _, optim = setup("multimodal", optim={"backward": "analytic"})
+    update = T.td3.TD3Update(cfg, spec, loss, optim)
+    before = {k: v.clone() for k, v in loss.state_dict().items()}
+    update(sample(spec), update_actor=True, train_actor=False)
+    after = loss.state_dict()
+    for key, value in before.items():
+        if key.startswith("actor_network_params"):
+            assert torch.equal(after[key], value), key
+    target = "target_qvalue_network_params.module.head.0.bias"  # the targets followed
+    assert not torch.equal(after[target], before[target])
+
+
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (["optim.backward=manual"], "optim.backward must be one of"),
+        (["optim.backward=analytic", "optim.compile=true"], "set optim.compile=false with it"),
+        (["optim.backward=analytic", "model.actor_net=target_sum"], "vector networks' MLPs only"),
+    ],
+)
+def test_analytic_backward_is_validated(overrides, match):
+    cfg = OmegaConf.load(ROOT / "recipes" / "config_multimodal.yaml")
+    cfg.merge_with(OmegaConf.from_dotlist(overrides))
+    with pytest.raises(T.ConfigError, match=match):
+        T.validate_config(cfg, obs="multimodal", algorithm="td3")
+
+
+def test_analytic_backward_refuses_the_image_networks():
+    cfg = OmegaConf.load(ROOT / "recipes" / "config_image.yaml")
+    cfg.optim.backward = "analytic"
+    with pytest.raises(T.ConfigError, match="use optim.backward=autograd for model.obs=image"):
+        T.validate_config(cfg, obs="image", algorithm="td3")
+    img = setup("image", optim={"backward": "analytic"})
+    with pytest.raises(ValueError, match="needs the vector actor and critic"):
+        T.td3.TD3Update(img[0], img[1], img[3], img[5])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import warnings
 
 import torch
 from omegaconf import DictConfig, OmegaConf
@@ -34,6 +35,7 @@ __all__ = [
     "make_train_env",
     "make_collector",
     "make_replay_buffer",
+    "replay_samples",
     "update_priorities",
     "to_rollout",
     "to_transitions",
@@ -232,6 +234,30 @@ def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
             alpha=rb["alpha"], beta=rb["beta"], priority_key="td_error", **kw
         )
     return TensorDictReplayBuffer(**kw)
+
+
+def replay_samples(cfg: DictConfig, buffer, num_updates: int):
+    """The ``num_updates`` samples of one collected batch's updates, one at a time.
+
+    ``replay_buffer.sample_per_batch: true`` (uniform replay only) draws them all in one
+    ``sample`` of ``num_updates x batch_size`` transitions and yields its consecutive slices:
+    TorchRL's uniform sampler draws indices with replacement and nothing is written between
+    the updates, so the slices are distributed as ``num_updates`` separate draws, for one
+    index draw and one gather instead of ``num_updates`` (0.5-1.2 ms each for a multimodal
+    sample of 128 on a CPU, more than a tenth of an update). A prioritized buffer always draws
+    each sample after the previous update's priorities are written; ``false`` draws each
+    sample alone too (the runs before 2026-12-17).
+    """
+    per_batch = replay_settings(cfg)["sample_per_batch"]
+    if not per_batch or isinstance(buffer, TensorDictPrioritizedReplayBuffer):
+        for _ in range(num_updates):
+            yield buffer.sample()
+        return
+    size = buffer.batch_size
+    with warnings.catch_warnings():  # the constructor's batch_size stays for buffer.sample()
+        warnings.filterwarnings("ignore", message="Got conflicting batch_sizes")
+        batch = buffer.sample(batch_size=num_updates * size)
+    yield from batch.split(size)
 
 
 def update_priorities(buffer, sample: TensorDictBase, abs_td_error: torch.Tensor) -> None:

@@ -40,7 +40,14 @@ ASYNC_KINDS = ("multi_async",)
 # collector.kind=ray fields that older configs lack: their defaults (see collect.make_collector).
 RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
 # replay_buffer fields that older configs lack: their defaults (see collect.make_replay_buffer).
-REPLAY_DEFAULTS = {"n_steps": 1, "prioritized": False, "alpha": 0.6, "beta": 0.4}
+# sample_per_batch absent (a config or checkpoint from before 2026-12-17): one draw per update
+REPLAY_DEFAULTS = {
+    "n_steps": 1,
+    "prioritized": False,
+    "alpha": 0.6,
+    "beta": 0.4,
+    "sample_per_batch": False,
+}
 
 
 class ConfigError(ValueError):
@@ -218,6 +225,7 @@ def validate_off_policy(cfg) -> None:
         raise ConfigError(f"replay_buffer.size ({size}) must be >= optim.batch_size ({batch})")
     check(cfg, "optim.learning_starts", int, 0)
     check(cfg, "replay_buffer.n_steps", int, 1, default=REPLAY_DEFAULTS["n_steps"])
+    check_bool(cfg, "replay_buffer.sample_per_batch", REPLAY_DEFAULTS["sample_per_batch"])
     if check_bool(cfg, "replay_buffer.prioritized"):
         check(cfg, "replay_buffer.alpha", float, 0, default=REPLAY_DEFAULTS["alpha"])
         check(cfg, "replay_buffer.beta", float, 0, 1, default=REPLAY_DEFAULTS["beta"])
@@ -235,7 +243,8 @@ def ray_settings(cfg) -> dict:
 
 
 def replay_settings(cfg) -> dict:
-    """``replay_buffer.n_steps`` / ``prioritized`` / ``alpha`` / ``beta``, defaults filled."""
+    """``replay_buffer.n_steps`` / ``prioritized`` / ``alpha`` / ``beta`` /
+    ``sample_per_batch``, defaults filled."""
     return {
         k: OmegaConf.select(cfg, f"replay_buffer.{k}", default=v)
         for k, v in REPLAY_DEFAULTS.items()

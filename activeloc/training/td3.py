@@ -19,10 +19,21 @@ from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import SoftUpdate, TD3Loss
 
 from activeloc.checkpoint import CheckpointError
-from activeloc.models import ModelSpec, WrapHeading, _action_features, tanh_spec, wraps_heading
+from activeloc.models import (
+    ModelSpec,
+    VectorActorNet,
+    VectorCriticNet,
+    WrapHeading,
+    _action_features,
+    tanh_spec,
+    wraps_heading,
+)
 from activeloc.sensors import wrap_angle
 from activeloc.training.config import ConfigError, check, check_bool, validate_off_policy
 from activeloc.training.distill import heading_loss
+from activeloc.training.mlp_grad import mlp_backward, mlp_forward, mlp_layers
+
+BACKWARDS = ("autograd", "analytic")  # optim.backward
 
 __all__ = [
     "validate",
@@ -50,6 +61,22 @@ def validate(cfg: DictConfig) -> None:
     check(cfg, "exploration.annealing_frames", int, 1)
     for key in ("optim.compile", "optim.fused"):
         check_bool(cfg, key)
+    backward = check(cfg, "optim.backward", choices=BACKWARDS, default="autograd")
+    if backward == "analytic":
+        if cfg.optim.compile:
+            raise ConfigError(
+                "optim.backward=analytic runs no autograd graph for torch.compile to capture: "
+                "set optim.compile=false with it (or optim.backward=autograd to compile)"
+            )
+        vector = OmegaConf.select(cfg, "model.obs", default=None) != "image"
+        mlp = OmegaConf.select(cfg, "model.actor_net", default="mlp") == "mlp"
+        if not (vector and mlp):
+            raise ConfigError(
+                "optim.backward=analytic covers the vector networks' MLPs only (model.obs="
+                "multimodal, model.actor_net=mlp); use optim.backward=autograd for "
+                f"model.obs={OmegaConf.select(cfg, 'model.obs')}, "
+                f"model.actor_net={OmegaConf.select(cfg, 'model.actor_net', default='mlp')}"
+            )
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
     check(cfg, "optim.actor_ema", float, 0, 1, high_open=True, default=0.0)  # 1: never moves
     check(cfg, "optim.bc_coef", float, 0, default=0.0)
@@ -348,9 +375,46 @@ class TD3Update:
             self.critic_head_params = _sub(self.critic_params, "head.")
             self.target_critic_head_params = _sub(self.target_critic_params, "head.")
         self._critic_step, self._actor_step = self.critic_step, self.actor_step
-        if OmegaConf.select(cfg, "optim.compile", default=False):
+        self.analytic = OmegaConf.select(cfg, "optim.backward", default="autograd") == "analytic"
+        if self.analytic:
+            self._setup_analytic()
+            self._critic_step, self._actor_step = (
+                self.analytic_critic_step,
+                self.analytic_actor_step,
+            )
+        elif OmegaConf.select(cfg, "optim.compile", default=False):
             self._critic_step = torch.compile(self.critic_step, dynamic=False)
             self._actor_step = torch.compile(self.actor_step, dynamic=False)
+
+    def _setup_analytic(self) -> None:
+        """``optim.backward=analytic``: the layers' parameter tensors, by layer, for the written-out
+        passes of :mod:`activeloc.training.mlp_grad` (the same tensors the loss owns)."""
+        vector = isinstance(self.actor_net, VectorActorNet) and isinstance(
+            self.critic_net, VectorCriticNet
+        )
+        if not vector or len(self.obs_keys) != 1 or self.shared:
+            raise ValueError(
+                "optim.backward=analytic needs the vector actor and critic (model.obs=multimodal, "
+                f"model.actor_net=mlp); got {type(self.actor_net).__name__} and "
+                f"{type(self.critic_net).__name__}: use optim.backward=autograd"
+            )
+        actor_layers, self.act = mlp_layers(self.actor_net.head)
+        critic_layers, critic_act = mlp_layers(self.critic_net.head)
+        if critic_act != self.act:
+            raise ValueError("optim.backward=analytic: the actor and critic activations differ")
+
+        def layers(params, names):
+            return (
+                [params[f"head.{n}.weight"] for n in names],
+                [params[f"head.{n}.bias"] for n in names],
+            )
+
+        self._a, self._ta = (
+            layers(p, actor_layers) for p in (self.actor_params, self.target_actor_params)
+        )
+        self._c, self._tc = (
+            layers(p, critic_layers) for p in (self.critic_params, self.target_critic_params)
+        )
 
     # -- networks on tensors
     def _action(self, params, obs) -> torch.Tensor:
@@ -475,6 +539,91 @@ class TD3Update:
         opt.step()
         self.target_step()
         return a_loss.detach(), None if away is None else away.detach()
+
+    # -- the same two steps with the gradients written out (optim.backward=analytic)
+    def _heading_backward(self, out, action, grad) -> torch.Tensor:
+        """The gradient at the actor net's output ``out`` given the one at its ``action``."""
+        if self.atan2:  # d atan2(y, x) = (x dy - y dx) / (x^2 + y^2)
+            x, y = out[..., :1], out[..., 1:]
+            g = grad / (x.square() + y.square())
+            return torch.cat((-y * g, x * g), -1)
+        # wrap(k tanh u): the wrap is a shift by 2 pi n, its gradient 1
+        return grad * self.max_action * (1.0 - torch.tanh(out).square())
+
+    @torch.no_grad()
+    def analytic_critic_step(self, obs, action, reward, terminated, next_obs, weight=None):
+        """:meth:`critic_step` without autograd: both critics in one batched matmul per layer,
+        the loss's gradient back-propagated by hand (:func:`~activeloc.training.mlp_grad.
+        mlp_backward`). Same noise draw, same loss, same gradients to float rounding."""
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )
+        (x,), (nx,) = obs, next_obs
+        out, _ = mlp_forward(nx, *self._ta, self.act)
+        next_action = (self._heading(out) + noise).clamp(-self.max_action, self.max_action)
+        nz = torch.cat((nx, _action_features(next_action)), -1)
+        next_q = mlp_forward(nz.expand(2, *nz.shape), *self._tc, self.act)[0].squeeze(-1)
+        target = reward.squeeze(-1) + self.gamma * (~terminated.squeeze(-1)) * next_q.amin(0)
+        z = torch.cat((x, _action_features(action)), -1)
+        z = z.expand(2, *z.shape)  # both critics read the same inputs
+        q, hidden = mlp_forward(z, *self._c, self.act)
+        q = q.squeeze(-1)  # (2, B)
+        diff = q - target
+        per_sample = self._distance(q, target.expand_as(q)).sum(0)
+        grad = {"l2": 2.0 * diff, "l1": diff.sign(), "smooth_l1": diff.clamp(-1.0, 1.0)}[
+            self.loss_function
+        ]  # d distance / d q
+        if weight is None:
+            q_loss = per_sample.mean()
+            grad = grad / per_sample.numel()
+        else:
+            weight = weight.reshape(per_sample.shape)
+            q_loss = (per_sample * weight).sum() / weight.sum()
+            grad = grad * (weight / weight.sum())
+        gw, gb, _ = mlp_backward(grad.unsqueeze(-1), z, hidden, self._c[0], self.act)
+        for p, g in zip((*self._c[0], *self._c[1]), (*gw, *gb), strict=True):
+            p.grad = g
+        self.optim["critic"].step()
+        return q_loss, diff.abs().amax(0), None
+
+    @torch.no_grad()
+    def analytic_actor_step(self, obs, state=None):
+        """:meth:`actor_step` without autograd: the first critic's gradient at the action
+        features, through (cos a, sin a) and the heading, into the actor's layers."""
+        (x,) = obs
+        out, hidden = mlp_forward(x, *self._a, self.act)
+        action = self._heading(out)
+        first = ([w[0] for w in self._c[0]], [b[0] for b in self._c[1]])
+        z = torch.cat((x, _action_features(action)), -1)
+        q, critic_hidden = mlp_forward(z, *first, self.act)
+        a_loss = -q.mean()
+        _, _, g_cs = mlp_backward(
+            torch.full_like(q, -1.0 / q.numel()),
+            z,
+            critic_hidden,
+            first[0],
+            self.act,
+            params=False,
+            input_grad=True,
+            first_columns=slice(-2, None),  # the action features' columns
+        )
+        cos, sin = torch.cos(action), torch.sin(action)
+        grad = g_cs[..., 1:] * cos - g_cs[..., :1] * sin  # d/da of (cos a, sin a)
+        away = None
+        if self.anchor_params is not None:
+            anchor_action = self._action(self.anchor_params, obs)
+            away = heading_loss(action, anchor_action).mean()
+            k = self.bc_coef * q.abs().mean()
+            a_loss = a_loss + k * away
+            grad = grad + (k / action.numel()) * torch.sin(action - anchor_action)
+        gw, gb, _ = mlp_backward(
+            self._heading_backward(out, action, grad), x, hidden, self._a[0], self.act
+        )
+        for p, g in zip((*self._a[0], *self._a[1]), (*gw, *gb), strict=True):
+            p.grad = g
+        self.optim["actor"].step()
+        self.target_step()
+        return a_loss, away
 
     def target_step(self) -> None:
         """The soft target update alone (an actor step's end, while the actor is frozen)."""

@@ -4,9 +4,12 @@
 # steps, ~4,000 frames) and checkpoint.keep_best=true.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_ema999 0
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   actor_ema: 0.999
 checkpoint:
   keep_best: true
 model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

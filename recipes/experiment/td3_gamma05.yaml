@@ -3,9 +3,12 @@
 # 0.95) and checkpoint.keep_best=true.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_gamma05 0
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   gamma: 0.5
 checkpoint:
   keep_best: true
 model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

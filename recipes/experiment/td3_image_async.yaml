@@ -8,3 +8,5 @@ collector:
   num_workers: 1
 model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

@@ -14,3 +14,5 @@ exploration:
   annealing_frames: 40_000
 optim:
   batch_size: 128
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

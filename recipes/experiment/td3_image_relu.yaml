@@ -5,3 +5,5 @@
 #   bash benchmarks/learned_rows.sh td3_image td3_image_relu 0 checkpoint,random,greedy-local
 model:
   activation: relu
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

@@ -15,3 +15,5 @@ collector:  # the image default's budget when this ran (now 48k frames)
   total_frames: 24_000
 exploration:
   annealing_frames: 20_000
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

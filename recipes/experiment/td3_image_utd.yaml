@@ -15,3 +15,5 @@ exploration:
 optim:
   batch_size: 128
   utd_ratio: 0.5
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

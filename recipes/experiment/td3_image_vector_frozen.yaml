@@ -16,3 +16,5 @@ collector:
   total_frames: 48_000
 exploration:
   annealing_frames: 40_000
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

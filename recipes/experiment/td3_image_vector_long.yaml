@@ -13,3 +13,5 @@ collector:
   total_frames: 72_000
 exploration:
   annealing_frames: 60_000
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

@@ -11,3 +11,7 @@ checkpoint:
 model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: false  # the TD3 default's observation when this row was trained
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

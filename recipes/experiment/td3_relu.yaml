@@ -5,3 +5,7 @@
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_relu 0 checkpoint,random,greedy-local
 model:
   activation: relu
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

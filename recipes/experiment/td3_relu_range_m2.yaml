@@ -9,3 +9,7 @@ env:
   target_motion: static
 model:
   activation: relu
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

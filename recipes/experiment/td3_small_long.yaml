@@ -12,3 +12,7 @@ exploration:
   annealing_frames: 120_000
 checkpoint:
   keep_best: true
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

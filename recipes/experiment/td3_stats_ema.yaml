@@ -7,6 +7,9 @@ model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
   belief_stats: true
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   actor_ema: 0.999
 checkpoint:
   keep_best: true
+replay_buffer:
+  sample_per_batch: false  # one draw per update, as these runs were trained

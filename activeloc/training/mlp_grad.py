@@ -1,0 +1,99 @@
+"""Forward and backward passes of an MLP written out as matmuls, for one net or a stack of them.
+
+TorchRL's ``MLP`` (``Linear``, activation, ..., ``Linear``) is all the vector TD3 networks are.
+On a CPU, with 128-sample batches and 256-wide layers, an update of these nets costs little
+arithmetic and much bookkeeping: autograd's graph, its engine, one op per layer per critic.
+These functions compute the same values and gradients with the matmuls alone (``addmm`` /
+``mm`` for one net, ``baddbmm`` / ``bmm`` for the twin critics' stacked parameters in one
+call) and are what :class:`~activeloc.training.td3.TD3Update` runs with
+``optim.backward=analytic``.
+
+Shapes: one net takes ``x`` (B, in) and weights (out, in); a stack of K nets takes ``x``
+(K, B, in) (an ``expand`` of one batch is fine) and weights (K, out, in), biases (K, out).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}
+
+
+def mlp_layers(mlp: nn.Sequential) -> tuple[list[str], str]:
+    """The names of ``mlp``'s linear layers and its hidden activation ("relu" or "tanh").
+
+    Raises ``ValueError`` unless ``mlp`` is ``Linear`` (activation ``Linear``)*, one activation
+    class throughout, every linear layer with a bias: the only nets these functions cover."""
+    children = list(mlp.named_children())
+    linear = [name for name, m in children[0::2] if isinstance(m, nn.Linear) and m.bias is not None]
+    acts = {type(m) for _, m in children[1::2]}
+    if (
+        len(children) % 2 == 0
+        or len(linear) != (len(children) + 1) // 2
+        or len(acts) > 1
+        or not acts <= set(ACTIVATIONS)
+    ):
+        raise ValueError(
+            "optim.backward=analytic covers MLPs of biased Linear layers with one ReLU or Tanh "
+            f"activation between them; got {[type(m).__name__ for _, m in children]}"
+        )
+    return linear, ACTIVATIONS[acts.pop()] if acts else "relu"
+
+
+def _affine(x, w, b):
+    if w.dim() == 2:
+        return torch.addmm(b, x, w.t())
+    return torch.baddbmm(b.unsqueeze(-2), x, w.transpose(-1, -2))
+
+
+def mlp_forward(x, weights, biases, activation: str) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """The net's output and its hidden activations (which :func:`mlp_backward` reads)."""
+    act = torch.relu if activation == "relu" else torch.tanh
+    hidden = []
+    for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        x = _affine(x, w, b)
+        if i < len(weights) - 1:
+            x = act(x)
+            hidden.append(x)
+    return x, hidden
+
+
+def _act_backward(grad, h, activation: str):
+    if activation == "relu":  # the gradient where the unit was on (relu's own backward)
+        return torch.ops.aten.threshold_backward(grad, h, 0.0)
+    return torch.ops.aten.tanh_backward(grad, h)
+
+
+def mlp_backward(
+    grad_out,
+    x,
+    hidden,
+    weights,
+    activation: str,
+    params: bool = True,
+    input_grad: bool = False,
+    first_columns: slice | None = None,
+) -> tuple[list, list, torch.Tensor | None]:
+    """Back-propagate ``grad_out`` (the loss's gradient at the net's output).
+
+    Returns the weights' and biases' gradients (lists in layer order; empty unless ``params``)
+    and, with ``input_grad``, the gradient at ``x`` (only its ``first_columns`` of the first
+    layer's inputs when given: the critic's action features, say)."""
+    inputs = [x, *hidden]
+    gw, gb = [None] * len(weights), [None] * len(weights)
+    g, g_in = grad_out, None
+    stacked = weights[0].dim() == 3
+    for i in range(len(weights) - 1, -1, -1):
+        w = weights[i]
+        if params:
+            if stacked:
+                gw[i] = torch.bmm(g.transpose(-1, -2), inputs[i])
+            else:
+                gw[i] = torch.mm(g.t(), inputs[i])
+            gb[i] = g.sum(-2)
+        if i > 0:
+            g = _act_backward(torch.matmul(g, w), hidden[i - 1], activation)
+        elif input_grad:
+            g_in = torch.matmul(g, w if first_columns is None else w[..., first_columns])
+    return (gw if params else []), (gb if params else []), g_in
