@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
+import torch.nn.functional as F
 
 from activeloc.sensors import SensorModel
 
@@ -48,13 +49,22 @@ _TINY = torch.finfo(torch.float32).tiny
 
 
 def _exp_floor(dtype: torch.dtype) -> int:
-    """The least log-value whose ``exp`` is a normal float of ``dtype`` (-87 for float32).
-
-    torch's CPU ``exp`` takes a slow path for inputs whose result underflows (2-3x the time of
-    the whole pass on a belief whose cells are mostly below -87, as beliefs are after a few
-    steps), so the passes below clamp at this floor first: such a cell then weighs exp(-87) =
-    1.6e-38 instead of 0, against a maximal cell of weight 1."""
+    """The least log-value whose ``exp`` is a normal float of ``dtype`` (-87 for float32)."""
     return math.ceil(math.log(torch.finfo(dtype).tiny))
+
+
+def _exp_(x: torch.Tensor) -> torch.Tensor:
+    """``exp`` of ``x`` in place, with the results below ``exp(floor)`` set to exactly 0.
+
+    torch's CPU ``exp`` takes a slow path for inputs whose result underflows (3x the time of the
+    whole pass on a belief whose cells are mostly below -87 after the shift by the maximum, as
+    beliefs are after a few steps), so ``x`` is clamped at :func:`_exp_floor` first and the
+    clamped cells are zeroed after (with a margin of one unit in the log, above any rounding of
+    the threshold): the same values as ``exp`` except that a cell in (-87.3, -86] gives 0
+    instead of < 5e-38 against the maximal cell's 1, so a single-cell belief keeps its spread
+    and entropy exactly 0."""
+    floor = _exp_floor(x.dtype)
+    return F.threshold_(x.clamp_min_(floor).exp_(), math.exp(floor + 1), 0.0)
 
 
 def cell_centers(grid_size: int, area_size: float, device=None, dtype=torch.float32):
@@ -121,10 +131,7 @@ def estimate(log_belief: torch.Tensor, area_size: float, method: str = "argmax")
         return _cell_centres(row, col, cell, log_belief.dtype)
     coords = torch.arange(G, device=log_belief.device, dtype=log_belief.dtype)
     if method == "mean":
-        w = (log_belief - log_belief.amax(dim=(-2, -1), keepdim=True)).clamp_min_(
-            _exp_floor(log_belief.dtype)
-        )
-        w = w.exp_()
+        w = _exp_(log_belief - log_belief.amax(dim=(-2, -1), keepdim=True))
         offset = 0.5
     elif method == "corner":
         w = (log_belief == log_belief.amax(dim=(-2, -1), keepdim=True)).to(log_belief.dtype)
@@ -159,14 +166,13 @@ def entropy(log_belief: torch.Tensor) -> torch.Tensor:
     """Entropy (nats) of each normalized histogram: (*B, m, G, G) -> (*B, m).
 
     With ``h = exp(l - max l)`` and ``Z = sum h``, ``H = log Z - sum_v h(v) (l(v) - max l) / Z``:
-    one ``exp`` pass and no ``log p``. Cells below :func:`_exp_floor` (``l - max l < -87`` in
-    float32) count at the floor, where they add ``87 * 1.6e-38`` each, 0 to rounding (the limit
-    of ``p log p``; clamped first, so even a ``-inf`` cell adds no ``0 * inf``). 0 for a single
-    cell, ``log G^2`` for the uniform histogram.
+    one ``exp`` pass (:func:`_exp_`) and no ``log p``; cells where ``h`` underflows to 0 add 0
+    (the limit of ``p log p``; the filter's log-likelihoods are finite, so no ``0 * inf``). 0
+    for a single cell, ``log G^2`` for the uniform histogram.
     """
     flat = log_belief.flatten(-2)
-    shifted = (flat - flat.amax(-1, keepdim=True)).clamp_min_(_exp_floor(flat.dtype))
-    h = shifted.exp()
+    shifted = flat - flat.amax(-1, keepdim=True)
+    h = _exp_(shifted.clone())
     z = h.sum(-1)
     return z.log() - (h * shifted).sum(-1) / z
 
@@ -188,7 +194,7 @@ def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     G = log_belief.shape[-1]
     coords = cell_centers(G, area_size, log_belief.device, log_belief.dtype)  # (G,)
     top = log_belief.amax((-2, -1), keepdim=True)  # (*B, m, 1, 1)
-    h = (log_belief - top).clamp_min_(_exp_floor(log_belief.dtype)).exp_()  # sums / z, not h
+    h = _exp_(log_belief - top)  # the sums below are divided by z, not h itself
     hy = h.sum(-1)  # (*B, m, G): unnormalized marginal of y (rows)
     z = hy.sum(-1)  # (*B, m), >= 1 (the maximal cell is exp(0))
     py, px = hy / z.unsqueeze(-1), h.sum(-2) / z.unsqueeze(-1)

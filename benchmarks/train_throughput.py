@@ -13,7 +13,7 @@ phase. ``--impl`` picks the update: ``torchrl`` (the base commit's ``TD3Loss`` u
 ``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says, the
 gradients as ``optim.backward`` says, the samples drawn as ``replay_buffer.sample_per_batch``
 says: the recipe's defaults), ``ours+autograd`` (``optim.backward=autograd`` and one draw
-per update, as every run before 2026-12-17),
+per update, as every earlier run),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
 ``model.shared_encoder=true``). ``--collector`` runs each impl with each ``collector.kind``:
 ``single`` (the default: the env steps in this process, between the updates) or
@@ -58,7 +58,7 @@ def run(obs: str, impl: str, overrides, batches: int, warmup: int, kind: str = "
     over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
     if impl == "torchrl":  # the base commit: one buffer draw per update
         over += ["optim.fused=false", "optim.compile=false", "replay_buffer.sample_per_batch=false"]
-    elif impl == "ours+autograd":  # the update and sampling of every run before 2026-12-17
+    elif impl == "ours+autograd":  # the update and sampling of every earlier run
         over += [
             "optim.compile=false",
             "optim.backward=autograd",

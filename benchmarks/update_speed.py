@@ -17,8 +17,9 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
               recipe builds it (``optim.fused``), the gradients as ``optim.backward`` says
               (multimodal: ``analytic``, written-out matmuls; image: ``autograd``).
 ``ours+autograd``  multimodal only: ``ours`` with ``optim.backward=autograd`` (the update of
-              every run before 2026-12-17).
-``ours+compile``  the same with ``optim.compile=true`` (first-call compile time printed apart).
+              every earlier run).
+``ours+compile``  ``ours+autograd`` with ``optim.compile=true`` (first-call compile time printed
+              apart).
 ``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
               actor and the twin critics, 2 encoder passes forward and 1 backward per update).
 ``ours+tanh``     with ``--tanh``: ``ours`` (image: ``ours+shared``) with ``model.activation=tanh``,

@@ -75,7 +75,7 @@ replay_buffer:
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
   sample_per_batch: true  # uniform replay: a collected batch's updates draw their samples in one
                           # call (same distribution, a quarter of the time); false: one draw per
-                          # update (every run before 2026-12-17); prioritized replay: always one
+                          # update (all earlier runs); prioritized replay: always one
 
 optim:
   batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)
@@ -97,7 +97,7 @@ optim:
   compile: false  # true: torch.compile the critic and actor steps (see docs/learning.md)
   backward: analytic  # analytic: the MLPs' gradients as written-out matmuls, both critics in one
                       # batched call (equal to autograd's to float rounding, ~1.5x faster
-                      # updates on a CPU); autograd: torch's backward (every run before 2026-12-17)
+                      # updates on a CPU); autograd: torch's backward (all earlier runs)
 
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start

@@ -55,7 +55,7 @@ replay_buffer:
   beta: 0.4  # prioritized: importance-weight exponent (1: full correction)
   sample_per_batch: true  # uniform replay: a collected batch's updates draw their samples in one
                           # call (same distribution, a quarter of the time); false: one draw per
-                          # update (every run before 2026-12-17); prioritized replay: always one
+                          # update (all earlier runs); prioritized replay: always one
 
 optim:
   batch_size: 128  # transitions per update (half the cost of 256: twice the updates per minute)

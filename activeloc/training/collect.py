@@ -246,7 +246,7 @@ def replay_samples(cfg: DictConfig, buffer, num_updates: int):
     index draw and one gather instead of ``num_updates`` (0.5-1.2 ms each for a multimodal
     sample of 128 on a CPU, more than a tenth of an update). A prioritized buffer always draws
     each sample after the previous update's priorities are written; ``false`` draws each
-    sample alone too (the runs before 2026-12-17).
+    sample alone too (every run before td3_analytic_multimodal).
     """
     per_batch = replay_settings(cfg)["sample_per_batch"]
     if not per_batch or isinstance(buffer, TensorDictPrioritizedReplayBuffer):

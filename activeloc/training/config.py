@@ -40,7 +40,7 @@ ASYNC_KINDS = ("multi_async",)
 # collector.kind=ray fields that older configs lack: their defaults (see collect.make_collector).
 RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
 # replay_buffer fields that older configs lack: their defaults (see collect.make_replay_buffer).
-# sample_per_batch absent (a config or checkpoint from before 2026-12-17): one draw per update
+# sample_per_batch absent (a config or checkpoint from before the option): one draw per update
 REPLAY_DEFAULTS = {
     "n_steps": 1,
     "prioritized": False,

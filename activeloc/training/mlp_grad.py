@@ -17,7 +17,9 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}
+__all__ = ["mlp_layers", "mlp_forward", "mlp_backward"]
+
+ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}  # the hidden activations covered
 
 
 def mlp_layers(mlp: nn.Sequential) -> tuple[list[str], str]:
