@@ -85,7 +85,8 @@ def train(cfg, recipe: str = RECIPE, obs: str = OBS) -> dict:
 
     # ---- the TD3 update: a critic step, and every policy_update_delay an actor + target step,
     # on the loss's own parameters without its tensordict plumbing (T.td3.TD3Update; same
-    # losses as TD3Loss.value_loss / actor_loss, ~1.6x faster on a CPU; compiled if optim.compile)
+    # losses as TD3Loss.value_loss / actor_loss, ~1.6x faster on a CPU; compiled if optim.compile;
+    # with optim.backward=analytic, td3_multimodal's default, the gradients are written out)
     update = T.td3.TD3Update(cfg, spec, loss, optim, anchor)
 
     # ---- the loop

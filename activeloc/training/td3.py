@@ -304,6 +304,11 @@ class TD3Update:
     :func:`~activeloc.training.update_priorities`; a sample with ``priority_weight`` weights
     the critic loss by it); nothing here synchronizes with the device.
 
+    ``optim.backward=analytic`` (vector networks only) runs :meth:`analytic_critic_step` and
+    :meth:`analytic_actor_step` instead: the same steps with no autograd graph, the MLPs'
+    passes written out in :mod:`activeloc.training.mlp_grad` (both critics in one batched
+    matmul per layer) and the gradients set on the parameters for the same optimizers.
+
     ``anchor`` (:func:`make_anchor`, with ``optim.bc_coef`` = c > 0) adds a TD3+BC-style term
     to the actor loss, ``-mean Q + c mean|Q| mean(1 - cos(heading - anchor heading))``: the
     anchor actor's headings play the dataset actions of TD3+BC, with the periodic heading loss
