@@ -546,7 +546,7 @@ class TD3Update:
         return a_loss.detach(), None if away is None else away.detach()
 
     # -- the same two steps with the gradients written out (optim.backward=analytic)
-    def _heading_backward(self, out, action, grad) -> torch.Tensor:
+    def _heading_backward(self, out, grad) -> torch.Tensor:
         """The gradient at the actor net's output ``out`` given the one at its ``action``."""
         if self.atan2:  # d atan2(y, x) = (x dy - y dx) / (x^2 + y^2)
             x, y = out[..., :1], out[..., 1:]
@@ -621,9 +621,7 @@ class TD3Update:
             k = self.bc_coef * q.abs().mean()
             a_loss = a_loss + k * away
             grad = grad + (k / action.numel()) * torch.sin(action - anchor_action)
-        gw, gb, _ = mlp_backward(
-            self._heading_backward(out, action, grad), x, hidden, self._a[0], self.act
-        )
+        gw, gb, _ = mlp_backward(self._heading_backward(out, grad), x, hidden, self._a[0], self.act)
         for p, g in zip((*self._a[0], *self._a[1]), (*gw, *gb), strict=True):
             p.grad = g
         self.optim["actor"].step()
