@@ -17,9 +17,18 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from activeloc.models import ACTIVATIONS
+
 __all__ = ["mlp_layers", "mlp_forward", "mlp_backward"]
 
-ACTIVATIONS = {nn.ReLU: "relu", nn.Tanh: "tanh"}  # the hidden activations covered
+
+def _relu_backward(grad, h):  # the gradient where the unit was on (relu's own backward)
+    return torch.ops.aten.threshold_backward(grad, h, 0.0)
+
+
+# ModelSpec.activation -> (forward, backward from the output): the activations covered
+PASSES = {"relu": (torch.relu, _relu_backward), "tanh": (torch.tanh, torch.ops.aten.tanh_backward)}
+_NAMES = {cls: name for name, cls in ACTIVATIONS.items() if name in PASSES}
 
 
 def mlp_layers(mlp: nn.Sequential) -> tuple[list[str], str]:
@@ -34,13 +43,13 @@ def mlp_layers(mlp: nn.Sequential) -> tuple[list[str], str]:
         len(children) % 2 == 0
         or len(linear) != (len(children) + 1) // 2
         or len(acts) > 1
-        or not acts <= set(ACTIVATIONS)
+        or not acts <= set(_NAMES)
     ):
         raise ValueError(
             "optim.backward=analytic covers MLPs of biased Linear layers with one ReLU or Tanh "
             f"activation between them; got {[type(m).__name__ for _, m in children]}"
         )
-    return linear, ACTIVATIONS[acts.pop()] if acts else "relu"
+    return linear, _NAMES[acts.pop()] if acts else "relu"
 
 
 def _affine(x, w, b):
@@ -51,7 +60,7 @@ def _affine(x, w, b):
 
 def mlp_forward(x, weights, biases, activation: str) -> tuple[torch.Tensor, list[torch.Tensor]]:
     """The net's output and its hidden activations (which :func:`mlp_backward` reads)."""
-    act = torch.relu if activation == "relu" else torch.tanh
+    act = PASSES[activation][0]
     hidden = []
     for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
         x = _affine(x, w, b)
@@ -59,12 +68,6 @@ def mlp_forward(x, weights, biases, activation: str) -> tuple[torch.Tensor, list
             x = act(x)
             hidden.append(x)
     return x, hidden
-
-
-def _act_backward(grad, h, activation: str):
-    if activation == "relu":  # the gradient where the unit was on (relu's own backward)
-        return torch.ops.aten.threshold_backward(grad, h, 0.0)
-    return torch.ops.aten.tanh_backward(grad, h)
 
 
 def mlp_backward(
@@ -85,6 +88,7 @@ def mlp_backward(
     inputs = [x, *hidden]
     gw, gb = [None] * len(weights), [None] * len(weights)
     g, g_in = grad_out, None
+    act_backward = PASSES[activation][1]
     stacked = weights[0].dim() == 3
     for i in range(len(weights) - 1, -1, -1):
         w = weights[i]
@@ -95,7 +99,7 @@ def mlp_backward(
                 gw[i] = torch.mm(g.t(), inputs[i])
             gb[i] = g.sum(-2)
         if i > 0:
-            g = _act_backward(torch.matmul(g, w), hidden[i - 1], activation)
+            g = act_backward(torch.matmul(g, w), hidden[i - 1])
         elif input_grad:
             g_in = torch.matmul(g, w if first_columns is None else w[..., first_columns])
     return (gw if params else []), (gb if params else []), g_in
