@@ -210,6 +210,9 @@ def summarize(stats: EpisodeStats) -> dict:
         "error_curve": [round(float(x), 5) for x in curve],
         "error_curve_std": [round(float(x), 5) for x in curve_std],
         "crlb_curve": [round(float(x), 5) for x in crlb.mean(-1).mean(0)],
+        # Per episode, in episode order: two policies run with the same --seed meet the same
+        # targets (start, motion) and noise draws, so their errors can be compared pairwise.
+        "final_errors": [round(float(x), 5) for x in final],
     }
     if stats.estimates is not None:
         refs = {"current": stats.targets, "initial": stats.targets[:, :1]}

@@ -34,6 +34,27 @@ def test_cli_json_has_the_documented_keys(capsys):
     assert len(res["crlb_curve"]) == 9
     assert res["final_error_mean"] == pytest.approx(res["error_curve"][-1], abs=1e-4)
     assert res["final_error_median"] <= res["final_error_p95"] + 1e-9
+    assert len(res["final_errors"]) == 6
+    assert sum(res["final_errors"]) / 6 == pytest.approx(res["final_error_mean"], abs=1e-4)
+
+
+def test_policies_with_one_seed_meet_the_same_moving_targets():
+    """What makes ``final_errors`` of two policies comparable episode by episode."""
+    runs = []
+    for name in ("random", "greedy-local"):
+        cfg = ev.EvalConfig(
+            policy=name,
+            episodes=4,
+            seed=3,
+            env=EnvParams(
+                num_targets=2, grid_size=24, max_steps=6, sensor="range", target_motion="brownian"
+            ),
+        )
+        env = ev.make_eval_env(cfg)
+        torch.manual_seed(cfg.seed)
+        runs.append(ev.run_episodes(env, ev.load_policy(name, env, seed=cfg.seed)))
+    assert not torch.equal(runs[0].robot, runs[1].robot)  # different paths ...
+    assert torch.equal(runs[0].targets, runs[1].targets)  # ... among the same moving targets
 
 
 def test_same_seed_same_numbers_other_seed_differs(capsys):
