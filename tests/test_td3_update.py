@@ -572,3 +572,38 @@ def test_analytic_backward_refuses_the_image_networks():
     img = setup("image", optim={"backward": "analytic"})
     with pytest.raises(ValueError, match="needs the vector actor and critic"):
         T.td3.TD3Update(img[0], img[1], img[3], img[5])
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_fused_adam_step_is_opt_step_bit_for_bit(fused):
+    """The analytic update's Adam call: the same parameters, moments and step counts as
+    ``opt.step()``, through a state reload and an lr change; an entry without a gradient is
+    left alone in both."""
+    g = torch.Generator().manual_seed(0)
+    shapes = [(2, 8, 5), (2, 8), (3,)]
+
+    def make():
+        gens = [torch.Generator().manual_seed(i) for i in range(len(shapes))]
+        pairs = zip(shapes, gens, strict=True)
+        ps = [torch.nn.Parameter(torch.randn(s, generator=gi)) for s, gi in pairs]
+        return ps, torch.optim.Adam(ps, lr=1e-2, weight_decay=1e-3, fused=fused)
+
+    (ref, ref_opt), (ours, ours_opt) = make(), make()
+    step = T.td3.FusedAdamStep(ours_opt, ours[:2])  # the last entry never gets a gradient
+    assert step.covered == fused
+    for i in range(7):
+        grads = [torch.randn(s, generator=g) for s in shapes[:2]]
+        for p, gr in zip(ref, grads, strict=False):
+            p.grad = gr.clone()
+        ref_opt.step()
+        step([gr.clone() for gr in grads])
+        if i == 3:  # a resume: a new state object, then a scheduler-like lr change
+            ours_opt.load_state_dict(ours_opt.state_dict())
+            for opt in (ref_opt, ours_opt):
+                opt.param_groups[0]["lr"] = 3e-3
+        for a, b in zip(ref, ours, strict=True):
+            assert torch.equal(a, b)
+        for a, b in zip(ref[:2], ours[:2], strict=True):
+            for key in ("step", "exp_avg", "exp_avg_sq"):
+                assert torch.equal(ref_opt.state[a][key], ours_opt.state[b][key])
+    assert ours[2] not in ours_opt.state and (ours[0].grad is None) == fused

@@ -270,6 +270,73 @@ def make_optimizers(cfg: DictConfig, loss: TD3Loss) -> dict[str, torch.optim.Opt
     }
 
 
+class FusedAdamStep:
+    """``opt.step()`` of a fused ``torch.optim.Adam`` with the gradients passed in, minus the
+    ``Optimizer`` wrapper: the same ``torch._fused_adam_`` call on the same state tensors, so
+    parameters, moments and step counts are those ``opt.step()`` gives, bit for bit.
+
+    The wrapper's bookkeeping (hooks, grouping the tensors, profiler records, reading every
+    ``p.grad``) costs 100-150 us a step on a CPU, as much as the kernel itself for the vector
+    nets, which take 1.5 steps per update. Covers one param group of a fused, non-amsgrad,
+    non-maximizing Adam; ``params`` are those of its parameters that get a gradient at every
+    step (the others get none, so Adam leaves them alone, as ``opt.step()`` does). Anything
+    else, the first step (torch creates the state) and the first step after a
+    ``load_state_dict`` (a new state) go through ``opt.step()`` with ``p.grad`` set; once the
+    state is read, ``p.grad`` is cleared again and stays None. The hyperparameters (``lr``,
+    ``betas``, ``eps``, ``weight_decay``) are read from the group at every step, so a
+    scheduler's changes apply.
+    """
+
+    def __init__(self, opt: torch.optim.Optimizer, params: list[torch.Tensor]):
+        self.opt, self.params = opt, list(params)  # the parameters that get the gradients
+        d = opt.defaults
+        self.covered = (
+            type(opt) is torch.optim.Adam
+            and len(opt.param_groups) == 1
+            and bool(d.get("fused"))
+            and not any(d.get(k) for k in ("amsgrad", "maximize", "capturable", "differentiable"))
+            and not d.get("decoupled_weight_decay", False)
+            and len({(p.device, p.dtype) for p in self.params}) == 1
+        )
+        self._state = None  # the opt.state the cached lists below were read from
+
+    def __call__(self, grads) -> None:
+        opt = self.opt
+        if not self.covered or opt.state is not self._state:
+            for p, g in zip(self.params, grads, strict=True):
+                p.grad = g
+            opt.step()
+            if self.covered and all(p in opt.state for p in self.params):
+                states = [opt.state[p] for p in self.params]
+                self._steps = [s["step"] for s in states]
+                self._avg = [s["exp_avg"] for s in states]
+                self._avg_sq = [s["exp_avg_sq"] for s in states]
+                self._state = opt.state
+                for p in self.params:
+                    p.grad = None
+            return
+        group = opt.param_groups[0]
+        beta1, beta2 = group["betas"]
+        torch._foreach_add_(self._steps, 1)
+        torch._fused_adam_(
+            self.params,
+            list(grads),
+            self._avg,
+            self._avg_sq,
+            [],
+            self._steps,
+            amsgrad=False,
+            lr=group["lr"],
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=group["weight_decay"],
+            eps=group["eps"],
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+
+
 # The actor's encoder entries in the loss's actor_network_params (flattened with ".").
 _ENCODER = "module.0.module.encoder."
 
@@ -420,6 +487,17 @@ class TD3Update:
         self._c, self._tc = (
             layers(p, critic_layers) for p in (self.critic_params, self.target_critic_params)
         )
+        # Adam steps the layers' tensors with their gradients in this order; the optimizer's
+        # other entries (the tanh heading's action bounds) get no gradient, as with autograd.
+        self._adam = {}
+        for name, (w, b) in (("actor", self._a), ("critic", self._c)):
+            held = {id(p) for g in self.optim[name].param_groups for p in g["params"]}
+            if not all(id(t) in held for t in (*w, *b)):
+                raise ValueError(
+                    f"optim.backward=analytic: the {name} optimizer does not hold every layer "
+                    f"of the {name} net"
+                )
+            self._adam[name] = FusedAdamStep(self.optim[name], [*w, *b])
 
     # -- networks on tensors
     def _action(self, params, obs) -> torch.Tensor:
@@ -586,9 +664,7 @@ class TD3Update:
             q_loss = (per_sample * weight).sum() / weight.sum()
             grad = grad * (weight / weight.sum())
         gw, gb, _ = mlp_backward(grad.unsqueeze(-1), z, hidden, self._c[0], self.act)
-        for p, g in zip((*self._c[0], *self._c[1]), (*gw, *gb), strict=True):
-            p.grad = g
-        self.optim["critic"].step()
+        self._adam["critic"]((*gw, *gb))
         return q_loss, diff.abs().amax(0), None
 
     @torch.no_grad()
@@ -622,9 +698,7 @@ class TD3Update:
             a_loss = a_loss + k * away
             grad = grad + (k / action.numel()) * torch.sin(action - anchor_action)
         gw, gb, _ = mlp_backward(self._heading_backward(out, grad), x, hidden, self._a[0], self.act)
-        for p, g in zip((*self._a[0], *self._a[1]), (*gw, *gb), strict=True):
-            p.grad = g
-        self.optim["actor"].step()
+        self._adam["actor"]((*gw, *gb))
         self.target_step()
         return a_loss, away
 
