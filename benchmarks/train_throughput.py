@@ -6,6 +6,7 @@
     python benchmarks/train_throughput.py --obs image --impl torchrl ours+shared \
         --collector single multi_async                  # + collection on a second core
     python benchmarks/train_throughput.py --obs multimodal --impl base ours --batches 8
+    python benchmarks/train_throughput.py --obs multimodal --impl ours ours@env.num_envs=32
 
 Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env, noisy actor,
 single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
@@ -18,7 +19,8 @@ gradients as ``optim.backward`` says, the samples drawn as ``replay_buffer.sampl
 says: the recipe's defaults), ``ours+autograd`` (``optim.backward=autograd`` and one draw
 per update, as every earlier run),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
-``model.shared_encoder=true``). ``--collector`` runs each impl with each ``collector.kind``:
+``model.shared_encoder=true``); ``IMPL@key=value,...`` adds overrides to one impl alone
+(``ours@env.num_envs=32``). ``--collector`` runs each impl with each ``collector.kind``:
 ``single`` (the default: the env steps in this process, between the updates) or
 ``multi_async`` (one worker process steps the env while this one updates, so on two cores
 the collection overlaps the updates; "collect" is then the wait for the worker's batch).
@@ -77,8 +79,9 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     the ``warmup`` batches (None), every later one runs one more batch and returns its
     milliseconds per phase. Its own collector, buffer and networks, so several can be stepped
     in turn in one process (``--interleave``)."""
+    impl, _, extra = impl.partition("@")  # IMPL@key=value,key=value: this impl's overrides
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
-    over = [*SEPARATE[obs], *overrides]  # an encoder per network unless ours+shared
+    over = [*SEPARATE[obs], *overrides, *filter(None, extra.split(","))]
     if impl == "base":
         impl, over = "torchrl", [*over, *BASE[obs]]
     over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
@@ -188,6 +191,17 @@ def run_interleaved(obs: str, impls, overrides, n_batches: int, warmup: int) -> 
     return {impl: summary(t) for impl, t in timed.items()}
 
 
+IMPLS = ("base", "torchrl", "ours", "ours+autograd", "ours+compile", "ours+shared")
+
+
+def impl_name(text: str) -> str:
+    """argparse type of ``--impl``: a known impl, optionally ``@key=value,...``."""
+    name, at, extra = text.partition("@")
+    if name not in IMPLS or (at and not all("=" in kv for kv in extra.split(","))):
+        raise argparse.ArgumentTypeError(f"{text!r}: use one of {IMPLS}, optionally @key=value,...")
+    return text
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--obs", nargs="+", default=["multimodal", "image"], choices=list(CONFIGS))
@@ -195,7 +209,9 @@ def main() -> None:
         "--impl",
         nargs="+",
         default=["torchrl", "ours"],
-        choices=["base", "torchrl", "ours", "ours+autograd", "ours+compile", "ours+shared"],
+        type=impl_name,
+        help=f"any of {IMPLS}, each optionally with its own config overrides after '@', "
+        "comma-separated: ours@env.num_envs=32",
     )
     ap.add_argument(
         "--collector",
@@ -217,7 +233,8 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
     for obs in args.obs:
-        impls = [i for i in args.impl if i != "ours+shared" or obs == "image"]  # (no encoder)
+        # (ours+shared needs an encoder)
+        impls = [i for i in args.impl if not i.startswith("ours+shared") or obs == "image"]
         results = {}
         if "single" in args.collector and len(impls) > 1 and not args.sequential:
             torch.set_num_threads(args.threads)
