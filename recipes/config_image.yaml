@@ -13,6 +13,8 @@
 # 0.143 (random 2.47); on 48k frames 0.265; the image-only actor (model.vector=false
 # model.belief_stats=false, 48k frames, the default before) 0.36 over four seeds, with the
 # 128-d latent 1.29 (shared encoder) and 1.31 (an encoder per network, 24k frames each).
+# The ReLU heads since (td3_image_relu): 0.163 +- 0.009 over five seeds; with 32 envs per batch
+# (td3_image_envs32, the default since 2026-12-17): 0.163 +- 0.008 over three.
 # The paper's setting (ResNet-34, 200 x 200 grid, long budget) is config_image_paper.yaml:
 #   python recipes/td3_image.py --config-name config_image_paper
 
@@ -33,7 +35,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
                      # -mean localization error (authors' code); belief: -mean image intensity.
                      # 12k-frame multimodal ablation (docs/learning.md): info_gain + time_feature
                      # 0.29 mean, error reward 0.64
-  num_envs: 16  # envs stepped as one batch by the collector
+  num_envs: 32  # envs stepped as one batch by the collector (16 before 2026-12-17: a larger
+                # batch makes each frame ~30% cheaper to collect, the same learning, docs/learning.md)
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
@@ -72,11 +75,12 @@ model:  # networks (activeloc.models.ModelSpec)
 
 collector:
   total_frames: 72_000  # env steps over all envs (a frame = one env step); 48k: 0.24-0.29 mean error
-  frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
+  frames_per_batch: 160  # per collector iteration: num_envs x 5 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
   kind: single  # single: one process; multi_sync: MultiSyncCollector; multi_async: MultiAsyncCollector
                 # (collects while this process trains; num_workers=1 uses a second core); ray: RayCollector
-  num_workers: 2  # multi_sync / multi_async / ray: workers, each with its own env.num_envs envs
+  num_workers: 1  # multi_sync / multi_async / ray: workers, each with its own env.num_envs envs
+                  # (frames_per_batch must be a multiple of num_workers x num_envs: 2 workers need 320)
   ray_address: null  # ray: null starts a local cluster; auto or ray://head:10001 joins one
   cpus_per_worker: 1  # ray: CPUs each collector actor reserves
   gpus_per_worker: 0  # ray: GPUs (fractions allowed) each actor reserves

@@ -10,7 +10,8 @@
 # 2 cores; 100 episodes, seed 0): final error 0.175 / 0.176 / 0.162 mean for seeds 0 / 1 / 2
 # (1.20x greedy-local's 0.143; random 2.47). Without the belief statistics the same run scored
 # 0.246 over three seeds. The atan2 heading, the information-gain reward, the time feature and
-# the belief statistics are what moved it from the earlier 0.85 (docs/learning.md).
+# the belief statistics are what moved it from the earlier 0.85 (docs/learning.md). Since
+# 2026-12-17 (the written-out update, 32 envs): 0.168 +- 0.017 over seeds 0-9, ~3 minutes each.
 # The paper's setting (200 x 200 grid, long budget) is config_multimodal_paper.yaml:
 #   python recipes/td3_multimodal.py --config-name config_multimodal_paper
 
@@ -31,7 +32,8 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
                      # -mean localization error (authors' code); belief: -mean image intensity.
                      # 12k-frame multimodal ablation (docs/learning.md): info_gain + time_feature
                      # 0.29 mean, error reward 0.64
-  num_envs: 16  # envs stepped as one batch by the collector
+  num_envs: 32  # envs stepped as one batch by the collector (16 before 2026-12-17: a larger
+                # batch makes each frame ~30% cheaper to collect, the same learning, docs/learning.md)
   compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
@@ -57,11 +59,12 @@ model:  # networks (activeloc.models.ModelSpec)
 
 collector:
   total_frames: 48_000  # env steps over all envs (a frame = one env step)
-  frames_per_batch: 160  # per collector iteration: num_envs x 10 steps
+  frames_per_batch: 160  # per collector iteration: num_envs x 5 steps
   init_random_frames: 2_400  # uniformly random headings first, to seed the buffer
   kind: single  # single: one process; multi_sync: MultiSyncCollector; multi_async: MultiAsyncCollector
                 # (collects while this process trains; num_workers=1 uses a second core); ray: RayCollector
-  num_workers: 2  # multi_sync / multi_async / ray: workers, each with its own env.num_envs envs
+  num_workers: 1  # multi_sync / multi_async / ray: workers, each with its own env.num_envs envs
+                  # (frames_per_batch must be a multiple of num_workers x num_envs: 2 workers need 320)
   ray_address: null  # ray: null starts a local cluster; auto or ray://head:10001 joins one
   cpus_per_worker: 1  # ray: CPUs each collector actor reserves
   gpus_per_worker: 0  # ray: GPUs (fractions allowed) each actor reserves

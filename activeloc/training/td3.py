@@ -374,7 +374,8 @@ class TD3Update:
     ``optim.backward=analytic`` (vector networks only) runs :meth:`analytic_critic_step` and
     :meth:`analytic_actor_step` instead: the same steps with no autograd graph, the MLPs'
     passes written out in :mod:`activeloc.training.mlp_grad` (both critics in one batched
-    matmul per layer) and the gradients set on the parameters for the same optimizers.
+    matmul per layer) and the gradients handed to the same optimizers (:class:`FusedAdamStep`:
+    Adam's fused kernel called directly with ``optim.fused``, else ``opt.step()``).
 
     ``anchor`` (:func:`make_anchor`, with ``optim.bc_coef`` = c > 0) adds a TD3+BC-style term
     to the actor loss, ``-mean Q + c mean|Q| mean(1 - cos(heading - anchor heading))``: the

@@ -11,3 +11,5 @@ model:
   activation: tanh  # the heads these runs were trained with (the default is now relu)
 replay_buffer:
   sample_per_batch: false  # one draw per update, as these runs were trained
+env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)

@@ -9,6 +9,7 @@
 # `-- init_from=runs/learned/distill_bearing_m2_sK/checkpoints/last.pt` to the command).
 init_from: runs/learned/distill_bearing_m2_s0/checkpoints/last.pt
 env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
   reward: error
   sensor: bearing
   num_targets: 2

@@ -7,6 +7,7 @@
 #   bash benchmarks/learned_rows.sh td3_multimodal finetune_bc_brownian_range_m2 0 checkpoint,random,greedy-local
 init_from: runs/learned/distill_long_brownian_range_m2_s0/checkpoints/last.pt
 env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
   reward: error
   sensor: range
   num_targets: 2

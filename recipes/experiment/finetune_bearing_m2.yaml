@@ -7,6 +7,7 @@
 # (or bash benchmarks/learned_rows.sh td3_multimodal finetune_bearing_m2 0)
 init_from: runs/learned/distill_bearing_m2_s0/checkpoints/last.pt
 env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
   reward: info_gain  # the TD3 default (with env.reward=error: 0.228 mean, worse than the start)
   sensor: bearing
   num_targets: 2

@@ -5,6 +5,7 @@
 # while the error reward scores what the tables score.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_brownian_range_error_m2 0 checkpoint,random,greedy-local
 env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
   sensor: range
   num_targets: 2
   grid_size: 64

@@ -4,6 +4,7 @@
 # targets (per-step variance 0.1), 64 x 64.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_brownian_range_m2 0 checkpoint,random,greedy-local
 env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
   sensor: range
   num_targets: 2
   grid_size: 64

@@ -12,3 +12,5 @@ model:
   belief_stats: false  # the TD3 default's observation when this row was trained
 replay_buffer:
   sample_per_batch: false  # one draw per update, as these runs were trained
+env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)

@@ -15,3 +15,5 @@ exploration:
   annealing_frames: 20_000
 replay_buffer:
   sample_per_batch: false  # one draw per update, as these runs were trained
+env:
+  num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
