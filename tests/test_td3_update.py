@@ -497,6 +497,42 @@ def test_analytic_update_matches_the_autograd_update(model, optim):
                 torch.testing.assert_close(b[i][key], a[i][key], atol=1e-6, rtol=1e-4)
 
 
+@pytest.mark.parametrize(
+    "model, optim",
+    [
+        ({}, {}),
+        ({"activation": "tanh"}, {"loss_function": "smooth_l1"}),
+        ({"frozen_encoder": True}, {}),
+    ],
+)
+def test_analytic_shared_encoder_update_matches_the_autograd_update(model, optim):
+    """The image nets on one encoder: the heads written out, the encoder through autograd
+    from the critic heads' gradient at its output; the same losses, parameters (encoder
+    included) and Adam moments as the autograd update."""
+    runs = [
+        setup("image", {**SHARED, **model}, {**optim, "backward": b})
+        for b in ("autograd", "analytic")
+    ]
+    updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in runs]
+    assert not updates[0].analytic and updates[1].analytic
+    td = shared_sample(runs[0][1])
+    for step in range(6):
+        outs = []
+        for update in updates:
+            torch.manual_seed(300 + step)
+            outs.append(update(td, step % 2 == 1))
+        assert outs[0].keys() == outs[1].keys()
+        for key in outs[0]:
+            torch.testing.assert_close(outs[1][key], outs[0][key], atol=1e-5, rtol=1e-5)
+    assert_states_close(runs[0][3], runs[1][3], atol=1e-5)
+    for name in ("actor", "critic"):
+        a, b = (r[5][name].state_dict()["state"] for r in runs)
+        assert a.keys() == b.keys()
+        for i in a:
+            for key in ("exp_avg", "exp_avg_sq"):
+                torch.testing.assert_close(b[i][key], a[i][key], atol=1e-6, rtol=1e-4)
+
+
 def test_analytic_update_matches_torchrl_td3_loss():
     ref = setup("multimodal", {"heading_scale": 2.0})
     ours = setup("multimodal", {"heading_scale": 2.0}, {"backward": "analytic"})
@@ -554,7 +590,7 @@ def test_analytic_frozen_actor_moves_only_the_critics_and_targets():
     [
         (["optim.backward=manual"], "optim.backward must be one of"),
         (["optim.backward=analytic", "optim.compile=true"], "set optim.compile=false with it"),
-        (["optim.backward=analytic", "model.actor_net=target_sum"], "vector networks' MLPs only"),
+        (["optim.backward=analytic", "model.actor_net=target_sum"], "covers the vector networks"),
     ],
 )
 def test_analytic_backward_is_validated(overrides, match):
@@ -564,9 +600,11 @@ def test_analytic_backward_is_validated(overrides, match):
         T.validate_config(cfg, obs="multimodal", algorithm="td3")
 
 
-def test_analytic_backward_refuses_the_image_networks():
+def test_analytic_backward_refuses_the_image_networks_without_a_shared_encoder():
     cfg = OmegaConf.load(ROOT / "recipes" / "config_image.yaml")
     cfg.optim.backward = "analytic"
+    T.validate_config(cfg, obs="image", algorithm="td3")  # the default: one shared encoder
+    cfg.model.shared_encoder = False
     with pytest.raises(T.ConfigError, match="use optim.backward=autograd for model.obs=image"):
         T.validate_config(cfg, obs="image", algorithm="td3")
     img = setup("image", optim={"backward": "analytic"})

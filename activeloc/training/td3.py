@@ -70,12 +70,15 @@ def validate(cfg: DictConfig) -> None:
             )
         vector = OmegaConf.select(cfg, "model.obs", default=None) != "image"
         mlp = OmegaConf.select(cfg, "model.actor_net", default="mlp") == "mlp"
-        if not (vector and mlp):
+        shared = OmegaConf.select(cfg, "model.shared_encoder", default=False)
+        if not ((vector and mlp) or (not vector and shared)):
             raise ConfigError(
-                "optim.backward=analytic covers the vector networks' MLPs only (model.obs="
-                "multimodal, model.actor_net=mlp); use optim.backward=autograd for "
-                f"model.obs={OmegaConf.select(cfg, 'model.obs')}, "
-                f"model.actor_net={OmegaConf.select(cfg, 'model.actor_net', default='mlp')}"
+                "optim.backward=analytic covers the vector networks' MLPs (model.obs="
+                "multimodal, model.actor_net=mlp) and the image networks' heads on one shared "
+                "encoder (model.obs=image, model.shared_encoder=true); use "
+                f"optim.backward=autograd for model.obs={OmegaConf.select(cfg, 'model.obs')}, "
+                f"model.actor_net={OmegaConf.select(cfg, 'model.actor_net', default='mlp')}, "
+                f"model.shared_encoder={shared}"
             )
     check(cfg, "optim.actor_frozen_frames", int, 0, default=0)
     check(cfg, "optim.actor_ema", float, 0, 1, high_open=True, default=0.0)  # 1: never moves
@@ -461,44 +464,61 @@ class TD3Update:
 
     def _setup_analytic(self) -> None:
         """``optim.backward=analytic``: the layers' parameter tensors, by layer, for the written-out
-        passes of :mod:`activeloc.training.mlp_grad` (the same tensors the loss owns)."""
+        passes of :mod:`activeloc.training.mlp_grad` (the same tensors the loss owns): the whole
+        vector nets, or the image nets' heads on their shared encoder."""
         vector = isinstance(self.actor_net, VectorActorNet) and isinstance(
             self.critic_net, VectorCriticNet
         )
-        if not vector or len(self.obs_keys) != 1 or self.shared:
+        if not (vector and len(self.obs_keys) == 1 and not self.shared) and not self.shared:
             raise ValueError(
                 "optim.backward=analytic needs the vector actor and critic (model.obs=multimodal, "
-                f"model.actor_net=mlp); got {type(self.actor_net).__name__} and "
-                f"{type(self.critic_net).__name__}: use optim.backward=autograd"
+                "model.actor_net=mlp) or the image nets on one encoder (model.shared_encoder); "
+                f"got {type(self.actor_net).__name__} and {type(self.critic_net).__name__}: use "
+                "optim.backward=autograd"
             )
-        actor_layers, self.act = mlp_layers(self.actor_net.head)
-        critic_layers, critic_act = mlp_layers(self.critic_net.head)
+        actor_head, critic_head = self.actor_net.head, self.critic_net.head
+        actor_layers, self.act = mlp_layers(actor_head)
+        critic_layers, critic_act = mlp_layers(critic_head)
         if critic_act != self.act:
             raise ValueError("optim.backward=analytic: the actor and critic activations differ")
+        prefix = "" if self.shared else "head."  # the shared mode's dicts hold the heads alone
 
         def layers(params, names):
             return (
-                [params[f"head.{n}.weight"] for n in names],
-                [params[f"head.{n}.bias"] for n in names],
+                [params[f"{prefix}{n}.weight"] for n in names],
+                [params[f"{prefix}{n}.bias"] for n in names],
             )
 
-        self._a, self._ta = (
-            layers(p, actor_layers) for p in (self.actor_params, self.target_actor_params)
-        )
-        self._c, self._tc = (
-            layers(p, critic_layers) for p in (self.critic_params, self.target_critic_params)
-        )
-        # Adam steps the layers' tensors with their gradients in this order; the optimizer's
-        # other entries (the tanh heading's action bounds) get no gradient, as with autograd.
+        if self.shared:
+            actor, critic = (
+                (self.actor_head_params, self.target_actor_head_params),
+                (
+                    self.critic_head_params,
+                    self.target_critic_head_params,
+                ),
+            )
+        else:
+            actor = (self.actor_params, self.target_actor_params)
+            critic = (self.critic_params, self.target_critic_params)
+        self._a, self._ta = (layers(p, actor_layers) for p in actor)
+        self._c, self._tc = (layers(p, critic_layers) for p in critic)
+        # The shared encoder keeps autograd: the critic heads' gradient at its output goes
+        # back through it, and the critic's Adam steps it with the heads (none if frozen).
+        self._enc = [] if self.frozen or not self.shared else list(self.encoder_params.values())
+        # Adam steps these tensors with their gradients in this order; the optimizer's other
+        # entries (the tanh heading's action bounds) get no gradient, as with autograd.
         self._adam = {}
-        for name, (w, b) in (("actor", self._a), ("critic", self._c)):
+        for name, tensors in (
+            ("actor", [*self._a[0], *self._a[1]]),
+            ("critic", [*self._enc, *self._c[0], *self._c[1]]),
+        ):
             held = {id(p) for g in self.optim[name].param_groups for p in g["params"]}
-            if not all(id(t) in held for t in (*w, *b)):
+            if not all(id(t) in held for t in tensors):
                 raise ValueError(
                     f"optim.backward=analytic: the {name} optimizer does not hold every layer "
                     f"of the {name} net"
                 )
-            self._adam[name] = FusedAdamStep(self.optim[name], [*w, *b])
+            self._adam[name] = FusedAdamStep(self.optim[name], tensors)
 
     # -- networks on tensors
     def _action(self, params, obs) -> torch.Tensor:
@@ -642,7 +662,18 @@ class TD3Update:
         noise = (torch.randn_like(action) * self.policy_noise).clamp(
             -self.noise_clip, self.noise_clip
         )
-        (x,), (nx,) = obs, next_obs
+        state = None  # the shared encoder's output, with its autograd graph
+        if self.shared:  # the heads read encoder features: the target's, then the online one's
+            call = torch.func.functional_call
+            nx = call(self.encoder_net, self.target_encoder_params, next_obs)
+            if self.frozen:
+                x = call(self.encoder_net, self.encoder_params, obs)
+            else:
+                with torch.enable_grad():
+                    state = call(self.encoder_net, self.encoder_params, obs)
+                x = state.detach()
+        else:
+            (x,), (nx,) = obs, next_obs
         out, _ = mlp_forward(nx, *self._ta, self.act)
         next_action = (self._heading(out) + noise).clamp(-self.max_action, self.max_action)
         nz = torch.cat((nx, _action_features(next_action)), -1)
@@ -664,15 +695,35 @@ class TD3Update:
             weight = weight.reshape(per_sample.shape)
             q_loss = (per_sample * weight).sum() / weight.sum()
             grad = grad * (weight / weight.sum())
-        gw, gb, _ = mlp_backward(grad.unsqueeze(-1), z, hidden, self._c[0], self.act)
-        self._adam["critic"]((*gw, *gb))
-        return q_loss, diff.abs().amax(0), None
+        gw, gb, g_x = mlp_backward(
+            grad.unsqueeze(-1),
+            z,
+            hidden,
+            self._c[0],
+            self.act,
+            input_grad=state is not None,
+            first_columns=slice(0, -2),  # the state's columns (the action features are last)
+        )
+        encoder_grads = []
+        if state is not None:  # both critics' gradients at the shared state, through autograd
+            for p in self._enc:
+                p.grad = None
+            with torch.enable_grad():
+                state.backward(g_x.sum(0))
+            encoder_grads = [p.grad for p in self._enc]
+            if any(g is None for g in encoder_grads):
+                raise RuntimeError("optim.backward=analytic: an encoder parameter got no gradient")
+            for p in self._enc:
+                p.grad = None
+        self._adam["critic"]((*encoder_grads, *gw, *gb))
+        return q_loss, diff.abs().amax(0), x if self.shared else None
 
     @torch.no_grad()
     def analytic_actor_step(self, obs, state=None):
         """:meth:`actor_step` without autograd: the first critic's gradient at the action
-        features, through (cos a, sin a) and the heading, into the actor's layers."""
-        (x,) = obs
+        features, through (cos a, sin a) and the heading, into the actor's layers (with a
+        shared encoder, the heads on ``state``, the critic step's features)."""
+        x = state if self.shared else obs[0]
         out, hidden = mlp_forward(x, *self._a, self.act)
         action = self._heading(out)
         first = ([w[0] for w in self._c[0]], [b[0] for b in self._c[1]])
