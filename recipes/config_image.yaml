@@ -114,8 +114,9 @@ optim:
   noise_clip: 1.0  # clip of that noise (radians)
   fused: true  # Adam's fused kernel (equal to float rounding; ~15% faster updates on a CPU)
   compile: false  # true: torch.compile the critic and actor steps (see docs/learning.md)
-  backward: autograd  # torch's backward; analytic (td3_multimodal's default) covers only the
-                      # vector networks' MLPs, not the image encoder
+  backward: analytic  # the heads' gradients written out, the shared encoder's through autograd
+                      # (0.87-0.92x the update; needs model.shared_encoder=true; docs/learning.md);
+                      # autograd: torch's backward (every image run before 2026-12-17, evening)
 
 exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start

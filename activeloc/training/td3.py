@@ -374,11 +374,13 @@ class TD3Update:
     :func:`~activeloc.training.update_priorities`; a sample with ``priority_weight`` weights
     the critic loss by it); nothing here synchronizes with the device.
 
-    ``optim.backward=analytic`` (vector networks only) runs :meth:`analytic_critic_step` and
-    :meth:`analytic_actor_step` instead: the same steps with no autograd graph, the MLPs'
-    passes written out in :mod:`activeloc.training.mlp_grad` (both critics in one batched
-    matmul per layer) and the gradients handed to the same optimizers (:class:`FusedAdamStep`:
-    Adam's fused kernel called directly with ``optim.fused``, else ``opt.step()``).
+    ``optim.backward=analytic`` (the vector networks, or the image networks' heads on one
+    shared encoder) runs :meth:`analytic_critic_step` and :meth:`analytic_actor_step` instead:
+    the same steps with no autograd graph for the MLPs, their passes written out in
+    :mod:`activeloc.training.mlp_grad` (both critics in one batched matmul per layer; a shared
+    encoder keeps autograd, run backward from the critic heads' gradient at its output) and
+    the gradients handed to the same optimizers (:class:`FusedAdamStep`: Adam's fused kernel
+    called directly with ``optim.fused``, else ``opt.step()``).
 
     ``anchor`` (:func:`make_anchor`, with ``optim.bc_coef`` = c > 0) adds a TD3+BC-style term
     to the actor loss, ``-mean Q + c mean|Q| mean(1 - cos(heading - anchor heading))``: the

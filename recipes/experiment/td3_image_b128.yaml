@@ -13,6 +13,7 @@ collector:
 exploration:
   annealing_frames: 40_000
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   batch_size: 128
 replay_buffer:
   sample_per_batch: false  # one draw per update, as these runs were trained

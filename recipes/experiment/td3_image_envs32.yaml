@@ -5,3 +5,5 @@
 #   bash benchmarks/learned_rows.sh td3_image td3_image_envs32 0 checkpoint
 env:
   num_envs: 32
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)

@@ -16,3 +16,5 @@ replay_buffer:
   sample_per_batch: false  # one draw per update, as these runs were trained
 env:
   num_envs: 16  # the envs per collected batch these runs were trained with (the default is now 32)
+optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)

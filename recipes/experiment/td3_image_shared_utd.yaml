@@ -9,6 +9,7 @@ model:
   latent_dim: 128  # the image default when this ran (now 16)
   shared_encoder: true
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   batch_size: 128
   utd_ratio: 0.5
 collector:  # the image default's budget when this ran (now 48k frames)

@@ -9,6 +9,7 @@ model:
   shared_encoder: true
   belief_stats: true
 optim:
+  backward: autograd  # the update these runs were trained with (the default is now analytic)
   batch_size: 128
   utd_ratio: 0.5
 collector:  # the image default's budget when this ran (now 48k frames)
