@@ -50,7 +50,7 @@ from activeloc import training as T
 from activeloc.models import make_actor, make_critic
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from update_speed import CONFIGS, RECIPES, SEPARATE  # noqa: E402
+from update_speed import CONFIGS, RECIPES, SEPARATE, SHARED  # noqa: E402
 
 PHASES = ("collect", "extend", "sample", "update", "other")
 
@@ -81,7 +81,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     in turn in one process (``--interleave``)."""
     impl, _, extra = impl.partition("@")  # IMPL@key=value,key=value: this impl's overrides
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
-    over = [*SEPARATE[obs], *overrides, *filter(None, extra.split(","))]
+    over = [*SEPARATE[obs], *overrides]
     if impl == "base":
         impl, over = "torchrl", [*over, *BASE[obs]]
     over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
@@ -96,9 +96,10 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     elif impl == "ours+compile":
         over += ["optim.compile=true", "optim.backward=autograd"]
     elif impl == "ours+shared":
-        over += ["optim.compile=false", "model.shared_encoder=true"]
+        over += ["optim.compile=false", *SHARED]
     else:
         over += ["optim.compile=false"]
+    over += list(filter(None, extra.split(",")))  # this impl's own overrides go last
     cfg.merge_with(OmegaConf.from_dotlist(over))
     T.validate_config(cfg, obs=obs, algorithm="td3")
     torch.manual_seed(cfg.seed)

@@ -21,7 +21,9 @@ interleaved repeats so that the ratios compare the same moments of a shared mach
 ``ours+compile``  ``ours+autograd`` with ``optim.compile=true`` (first-call compile time printed
               apart).
 ``ours+shared``   image only: ``ours`` with ``model.shared_encoder=true`` (one encoder for the
-              actor and the twin critics, 2 encoder passes forward and 1 backward per update).
+              actor and the twin critics, 2 encoder passes forward and 1 backward per update)
+              and the image config's ``optim.backward`` (analytic: the heads written out).
+              The other image variants have an encoder per network, so autograd's update.
 ``ours+tanh``     with ``--tanh``: ``ours`` (image: ``ours+shared``) with ``model.activation=tanh``,
               the heads' hidden layers of every run before 2026-12-17 (TorchRL's MLP default)
               instead of the default ReLU (other networks, so its "x plain" compares it with
@@ -56,7 +58,14 @@ RECIPES = Path(__file__).resolve().parent.parent / "recipes"
 CONFIGS = {"multimodal": "config_multimodal.yaml", "image": "config_image.yaml"}
 # Every variant but ours+shared times an encoder per network (TorchRL's path and the plain
 # reference have no shared-encoder update), whatever the image config's default.
-SEPARATE = {"multimodal": [], "image": ["model.shared_encoder=false"]}
+# The image nets with an encoder per network have autograd's update only (optim.backward=analytic
+# covers the heads on one shared encoder, the image config's default).
+SEPARATE = {"multimodal": [], "image": ["model.shared_encoder=false", "optim.backward=autograd"]}
+# ours+shared: the image config's own update, one encoder for the actor and the twin critics.
+SHARED = [
+    "model.shared_encoder=true",
+    f"optim.backward={OmegaConf.load(RECIPES / CONFIGS['image']).optim.backward}",
+]
 
 
 def load_cfg(obs: str, batch: int, overrides=()) -> OmegaConf:
@@ -229,11 +238,11 @@ def main() -> None:
             )
         if obs == "image":  # one encoder for the actor and the twin critics
             variants["ours+shared"] = ours_update(
-                load_cfg(obs, args.batch, ["optim.compile=false", "model.shared_encoder=true"])
+                load_cfg(obs, args.batch, ["optim.compile=false", *SHARED])
             )
         if args.tanh:
             over = ["optim.compile=false", "model.activation=tanh"]
-            over += ["model.shared_encoder=true"] if obs == "image" else []
+            over += SHARED if obs == "image" else []
             variants["ours+tanh"] = ours_update(load_cfg(obs, args.batch, over))
         if not args.no_compile:
             over = ["optim.compile=true", "optim.backward=autograd"]  # compiles autograd's

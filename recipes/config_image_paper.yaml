@@ -40,6 +40,7 @@ replay_buffer:
   size: 1_000_000  # 8 KiB per transition with 64 px uint8 images: ~8 GiB, fits a 24 GiB machine
 
 optim:
+  backward: autograd  # an encoder per network: analytic covers the heads on a shared one only
   batch_size: 100  # authors
   utd_ratio: 1.0  # authors: one update per env step
   learning_starts: 5_000

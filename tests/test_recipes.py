@@ -98,7 +98,7 @@ def run(args, cwd, env_extra=None):
         (
             "td3_image.py",
             "config_image",
-            [*IMAGE, "model.shared_encoder=false", "model.vector=true"],
+            [*IMAGE, "model.shared_encoder=false", "optim.backward=autograd", "model.vector=true"],
         ),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
