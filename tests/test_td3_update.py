@@ -477,21 +477,26 @@ def test_analytic_update_matches_the_autograd_update(model, optim):
     """Same seed, same samples: the same losses, td errors, parameters and targets as the
     autograd update (itself equal to TD3Loss, above), over critic and actor steps."""
     runs = [setup("multimodal", model, {**optim, "backward": b}) for b in ("autograd", "analytic")]
+    assert_same_updates(runs, sample(runs[0][1]), seed=200)
+
+
+def assert_same_updates(runs, td, seed: int, steps: int = 6):
+    """``runs`` (autograd, analytic) from :func:`setup`: ``steps`` updates on ``td`` give the
+    same outputs, parameters, targets and Adam moments (the checkpoint holds them)."""
     updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in runs]
     assert not updates[0].analytic and updates[1].analytic
-    td = sample(runs[0][1])
-    for step in range(6):
+    for step in range(steps):
         outs = []
         for update in updates:
-            torch.manual_seed(200 + step)
+            torch.manual_seed(seed + step)
             outs.append(update(td, step % 2 == 1))
         assert outs[0].keys() == outs[1].keys()
         for key in outs[0]:
             torch.testing.assert_close(outs[1][key], outs[0][key], atol=1e-5, rtol=1e-5)
     assert_states_close(runs[0][3], runs[1][3], atol=1e-5)
-    # Adam's state too (the checkpoint holds it): same moments after the same gradients
     for name in ("actor", "critic"):
         a, b = (r[5][name].state_dict()["state"] for r in runs)
+        assert a.keys() == b.keys()
         for i in a:
             for key in ("exp_avg", "exp_avg_sq"):
                 torch.testing.assert_close(b[i][key], a[i][key], atol=1e-6, rtol=1e-4)
@@ -513,24 +518,7 @@ def test_analytic_shared_encoder_update_matches_the_autograd_update(model, optim
         setup("image", {**SHARED, **model}, {**optim, "backward": b})
         for b in ("autograd", "analytic")
     ]
-    updates = [T.td3.TD3Update(c[0], c[1], c[3], c[5]) for c in runs]
-    assert not updates[0].analytic and updates[1].analytic
-    td = shared_sample(runs[0][1])
-    for step in range(6):
-        outs = []
-        for update in updates:
-            torch.manual_seed(300 + step)
-            outs.append(update(td, step % 2 == 1))
-        assert outs[0].keys() == outs[1].keys()
-        for key in outs[0]:
-            torch.testing.assert_close(outs[1][key], outs[0][key], atol=1e-5, rtol=1e-5)
-    assert_states_close(runs[0][3], runs[1][3], atol=1e-5)
-    for name in ("actor", "critic"):
-        a, b = (r[5][name].state_dict()["state"] for r in runs)
-        assert a.keys() == b.keys()
-        for i in a:
-            for key in ("exp_avg", "exp_avg_sq"):
-                torch.testing.assert_close(b[i][key], a[i][key], atol=1e-6, rtol=1e-4)
+    assert_same_updates(runs, shared_sample(runs[0][1]), seed=300)
 
 
 def test_analytic_update_matches_torchrl_td3_loss():
