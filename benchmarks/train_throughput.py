@@ -78,7 +78,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     """The recipe's loop for one impl, as a generator: the first ``next`` builds it and runs
     the ``warmup`` batches (None), every later one runs one more batch and returns its
     milliseconds per phase. Its own collector, buffer and networks, so several can be stepped
-    in turn in one process (``--interleave``)."""
+    in turn in one process (:func:`run_interleaved`)."""
     impl, _, extra = impl.partition("@")  # IMPL@key=value,key=value: this impl's overrides
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
     over = [*SEPARATE[obs], *overrides]
@@ -234,7 +234,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
     for obs in args.obs:
-        # (ours+shared needs an encoder)
+        # ours+shared needs an encoder to share: the image nets only
         impls = [i for i in args.impl if not i.startswith("ours+shared") or obs == "image"]
         results = {}
         if "single" in args.collector and len(impls) > 1 and not args.sequential:

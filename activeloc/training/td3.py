@@ -471,16 +471,15 @@ class TD3Update:
         vector = isinstance(self.actor_net, VectorActorNet) and isinstance(
             self.critic_net, VectorCriticNet
         )
-        if not (vector and len(self.obs_keys) == 1 and not self.shared) and not self.shared:
+        if not (self.shared or (vector and len(self.obs_keys) == 1)):
             raise ValueError(
                 "optim.backward=analytic needs the vector actor and critic (model.obs=multimodal, "
                 "model.actor_net=mlp) or the image nets on one encoder (model.shared_encoder); "
                 f"got {type(self.actor_net).__name__} and {type(self.critic_net).__name__}: use "
                 "optim.backward=autograd"
             )
-        actor_head, critic_head = self.actor_net.head, self.critic_net.head
-        actor_layers, self.act = mlp_layers(actor_head)
-        critic_layers, critic_act = mlp_layers(critic_head)
+        actor_layers, self.act = mlp_layers(self.actor_net.head)
+        critic_layers, critic_act = mlp_layers(self.critic_net.head)
         if critic_act != self.act:
             raise ValueError("optim.backward=analytic: the actor and critic activations differ")
         prefix = "" if self.shared else "head."  # the shared mode's dicts hold the heads alone
@@ -492,13 +491,8 @@ class TD3Update:
             )
 
         if self.shared:
-            actor, critic = (
-                (self.actor_head_params, self.target_actor_head_params),
-                (
-                    self.critic_head_params,
-                    self.target_critic_head_params,
-                ),
-            )
+            actor = (self.actor_head_params, self.target_actor_head_params)
+            critic = (self.critic_head_params, self.target_critic_head_params)
         else:
             actor = (self.actor_params, self.target_actor_params)
             critic = (self.critic_params, self.target_critic_params)
@@ -668,12 +662,9 @@ class TD3Update:
         if self.shared:  # the heads read encoder features: the target's, then the online one's
             call = torch.func.functional_call
             nx = call(self.encoder_net, self.target_encoder_params, next_obs)
-            if self.frozen:
-                x = call(self.encoder_net, self.encoder_params, obs)
-            else:
-                with torch.enable_grad():
-                    state = call(self.encoder_net, self.encoder_params, obs)
-                x = state.detach()
+            with torch.set_grad_enabled(not self.frozen):  # as in _q: a frozen encoder, no graph
+                online = call(self.encoder_net, self.encoder_params, obs)
+            state, x = (None if self.frozen else online), online.detach()
         else:
             (x,), (nx,) = obs, next_obs
         out, _ = mlp_forward(nx, *self._ta, self.act)
