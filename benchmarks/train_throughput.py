@@ -20,7 +20,8 @@ says: the recipe's defaults), ``ours+autograd`` (``optim.backward=autograd`` and
 per update, as every earlier run),
 ``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
 ``model.shared_encoder=true``); ``IMPL@key=value,...`` adds overrides to one impl alone
-(``ours@env.num_envs=32``). ``--collector`` runs each impl with each ``collector.kind``:
+(``ours@env.num_envs=32``; ``ours@num_threads=2`` runs that impl's batches on 2 torch threads,
+every other impl on ``--threads``). ``--collector`` runs each impl with each ``collector.kind``:
 ``single`` (the default: the env steps in this process, between the updates) or
 ``multi_async`` (one worker process steps the env while this one updates, so on two cores
 the collection overlaps the updates; "collect" is then the wait for the worker's batch).
@@ -80,6 +81,11 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     milliseconds per phase. Its own collector, buffer and networks, so several can be stepped
     in turn in one process (:func:`run_interleaved`)."""
     impl, _, extra = impl.partition("@")  # IMPL@key=value,key=value: this impl's overrides
+    extra = list(filter(None, extra.split(",")))
+    # num_threads among an impl's own overrides is its torch thread count, set before each of
+    # its batches (an interleaved run switches between impls); the others keep --threads.
+    own_threads = [kv for kv in extra if kv.split("=", 1)[0] == "num_threads"]
+    default_threads = torch.get_num_threads()
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
     over = [*SEPARATE[obs], *overrides]
     if impl == "base":
@@ -99,9 +105,11 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
         over += ["optim.compile=false", *SHARED]
     else:
         over += ["optim.compile=false"]
-    over += list(filter(None, extra.split(",")))  # this impl's own overrides go last
+    over += extra  # this impl's own overrides go last
     cfg.merge_with(OmegaConf.from_dotlist(over))
     T.validate_config(cfg, obs=obs, algorithm="td3")
+    threads = int(cfg.num_threads) if own_threads and cfg.num_threads else default_threads
+    torch.set_num_threads(threads)
     torch.manual_seed(cfg.seed)
     device = torch.device("cpu")
     spec = T.make_model_spec(cfg)
@@ -123,6 +131,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
         for i in itertools.count():
             if i == warmup:
                 yield None  # built and warm
+            torch.set_num_threads(threads)
             tic = time.perf_counter()
             batch = next(it)
             t_collect = time.perf_counter()
@@ -150,7 +159,12 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
             if i >= warmup:
                 spent = (t_collect - tic, t_extend - t_collect, t_sample, t_update, t_other)
                 ms = dict(zip(PHASES, (1e3 * t for t in spent), strict=True))
-                yield {"ms": ms, "frames": fpb, "updates_per_batch": n_per_batch}
+                yield {
+                    "ms": ms,
+                    "frames": fpb,
+                    "updates_per_batch": n_per_batch,
+                    "threads": torch.get_num_threads(),
+                }
     finally:
         collector.shutdown()
 
@@ -164,6 +178,7 @@ def summary(timed: list[dict]) -> dict:
         "share": {k: v / total for k, v in ms.items()},
         "fps": timed[0]["frames"] / total * 1e3,
         "updates_per_batch": timed[0]["updates_per_batch"],
+        "threads": timed[0]["threads"],
     }
 
 
@@ -179,8 +194,9 @@ def run(obs: str, impl: str, overrides, n_batches: int, warmup: int, kind: str =
 def run_interleaved(obs: str, impls, overrides, n_batches: int, warmup: int) -> dict:
     """Every impl built and warmed, then their timed batches in turn (A B C A B C ...), one
     process, single collectors: the ratios compare the same moments of a shared machine."""
-    gens = {}
+    gens, threads = {}, torch.get_num_threads()  # each impl starts from the caller's count
     for impl in impls:
+        torch.set_num_threads(threads)
         gens[impl] = batches(obs, impl, overrides, warmup)
         next(gens[impl])
     timed = {impl: [] for impl in impls}
@@ -189,6 +205,7 @@ def run_interleaved(obs: str, impls, overrides, n_batches: int, warmup: int) -> 
             timed[impl].append(next(gen))
     for gen in gens.values():
         gen.close()
+    torch.set_num_threads(threads)
     return {impl: summary(t) for impl, t in timed.items()}
 
 
@@ -212,7 +229,7 @@ def main() -> None:
         default=["torchrl", "ours"],
         type=impl_name,
         help=f"any of {IMPLS}, each optionally with its own config overrides after '@', "
-        "comma-separated: ours@env.num_envs=32",
+        "comma-separated: ours@env.num_envs=32 (ours@num_threads=2: that impl on 2 threads)",
     )
     ap.add_argument(
         "--collector",
@@ -259,10 +276,12 @@ def report(obs: str, label: str, r: dict, results: dict) -> None:
     """One line: frames/s, its ratio to the first impl reported, and the phases."""
     first = next(iter(results.values()))
     cells = "  ".join(f"{k} {r['ms'][k]:7.1f} ({r['share'][k]:4.0%})" for k in PHASES)
+    width = max(13, *map(len, results))  # the labels seen so far (impl@overrides can be long)
     print(
-        f"{obs:<10} {label:<13} {r['fps']:7.1f} frames/s ({r['fps'] / first['fps']:4.2f}x)"
+        f"{obs:<10} {label:<{width}} {r['fps']:7.1f} frames/s ({r['fps'] / first['fps']:4.2f}x)"
         f"  ms/batch: {cells}"
-        f"  [{r['updates_per_batch']} updates/batch; load {os.getloadavg()[0]:.2f}]",
+        f"  [{r['updates_per_batch']} updates/batch; {r['threads']} thread(s); "
+        f"load {os.getloadavg()[0]:.2f}]",
         flush=True,
     )
 
