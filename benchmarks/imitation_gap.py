@@ -35,6 +35,7 @@ from activeloc.checkpoint import load_actor, load_checkpoint
 from activeloc.env import ActiveLocalizationEnv
 from activeloc.planners import PLANNERS, make_planner
 from activeloc.training.config import problem_kwargs
+from activeloc.training.distill import heading_error
 
 
 def measure(env: ActiveLocalizationEnv, actor, planner, phases=(5, 15), drive="planner"):
@@ -50,7 +51,7 @@ def measure(env: ActiveLocalizationEnv, actor, planner, phases=(5, 15), drive="p
         for _ in range(steps):
             ours = actor(td.clone())["action"][..., 0]
             theirs = planner(td.clone())["action"][..., 0]
-            gaps.append((torch.remainder(ours - theirs + math.pi, 2 * math.pi) - math.pi).abs())
+            gaps.append(heading_error(ours, theirs))  # the distillation's own measure
             if scored:
                 headings, score = planner.information(td)  # (K,), (B, K)
                 step = 2 * math.pi / headings.numel()

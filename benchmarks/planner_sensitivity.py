@@ -14,8 +14,8 @@ Every ``eps`` runs the same evaluation episodes (``--episodes``, ``--seed``: the
 motion and noise draws), so the error's change from ``eps = 0`` is paired episode by episode.
 
 ``--perturb heading`` instead adds Gaussian noise of ``eps`` degrees to the heading it chose
-(wrapped to [-pi, pi)): aiming a little off, where ``scores`` switches to another candidate,
-however far away, that scores nearly as well.
+(wrapped to (-pi, pi], as the env wraps headings): aiming a little off, where ``scores``
+switches to another candidate, however far away, that scores nearly as well.
 
 Prints, per target motion and ``eps``: the mean final error, its standard error, the paired
 change from ``eps = 0`` with its standard error, and the ratio. Nothing is asserted.
@@ -32,6 +32,7 @@ import torch
 from activeloc.env import ActiveLocalizationEnv
 from activeloc.evaluate import run_episodes
 from activeloc.planners import GreedyLocalPlanner
+from activeloc.sensors import wrap_angle
 
 PERTURBATIONS = ("scores", "heading")
 
@@ -59,8 +60,7 @@ class NoisyGreedyLocal(GreedyLocalPlanner):
             score = score * (1.0 + self.eps * self._normal(score))
         heading = headings[score.argmax(-1)]
         if self.eps > 0 and self.perturb == "heading":
-            heading = heading + math.radians(self.eps) * self._normal(heading)
-            heading = torch.remainder(heading + math.pi, 2 * math.pi) - math.pi
+            heading = wrap_angle(heading + math.radians(self.eps) * self._normal(heading))
         return heading
 
 

@@ -84,7 +84,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     extra = list(filter(None, extra.split(",")))
     # num_threads among an impl's own overrides is its torch thread count, set before each of
     # its batches (an interleaved run switches between impls); the others keep --threads.
-    own_threads = [kv for kv in extra if kv.split("=", 1)[0] == "num_threads"]
+    own_threads = any(kv.split("=", 1)[0] == "num_threads" for kv in extra)
     default_threads = torch.get_num_threads()
     cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
     over = [*SEPARATE[obs], *overrides]

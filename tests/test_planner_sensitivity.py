@@ -45,7 +45,7 @@ def test_the_heading_perturbation_aims_off_within_the_action_range():
     planner = ps.NoisyGreedyLocal(env, 30.0, seed=3, perturb="heading")
     td = env.reset()
     heading = planner(td)["action"]
-    assert ((heading >= -torch.pi) & (heading < torch.pi)).all()
+    assert ((heading > -torch.pi) & (heading <= torch.pi)).all()  # wrap_angle's interval
     assert not torch.allclose(heading, make_planner("greedy-local", env)(td)["action"])
     with pytest.raises(ValueError, match="perturb must be one of"):
         ps.NoisyGreedyLocal(env, 1.0, perturb="bins")
