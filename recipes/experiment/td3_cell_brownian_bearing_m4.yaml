@@ -1,0 +1,10 @@
+# @package _global_
+# Pure TD3 (no expert) on moving bearing targets (Brownian, m = 4): the default recipe as it is
+# (32 envs, the written-out update, ReLU heads), only the cell changed; the TD3 multimodal row of
+# a cell that no earlier TD3 run covered.
+#   bash benchmarks/learned_rows.sh td3_multimodal td3_cell_brownian_bearing_m4 0 checkpoint,random,greedy-local
+env:
+  sensor: bearing
+  num_targets: 4
+  grid_size: 64
+  target_motion: brownian
