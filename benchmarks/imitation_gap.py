@@ -50,10 +50,9 @@ def measure(env: ActiveLocalizationEnv, actor, planner, phases=(5, 15), drive="p
     with torch.no_grad():
         for _ in range(steps):
             ours = actor(td.clone())["action"][..., 0]
-            theirs = planner(td.clone())["action"][..., 0]
-            gaps.append(heading_error(ours, theirs))  # the distillation's own measure
-            if scored:
+            if scored:  # the scores once: the planner's heading is its choice among them
                 headings, score = planner.information(td)  # (K,), (B, K)
+                theirs = planner.choose(headings, score)
                 step = 2 * math.pi / headings.numel()
                 nearest = torch.remainder(
                     torch.round((ours - headings[0]) / step), headings.numel()
@@ -61,6 +60,9 @@ def measure(env: ActiveLocalizationEnv, actor, planner, phases=(5, 15), drive="p
                 best = score.amax(-1)
                 mine = score.gather(-1, nearest.unsqueeze(-1)).squeeze(-1)
                 regrets.append((best - mine) / best.clamp_min(1e-12))
+            else:
+                theirs = planner(td.clone())["action"][..., 0]
+            gaps.append(heading_error(ours, theirs))  # the distillation's own measure
             td["action"] = (theirs if drive == "planner" else ours).unsqueeze(-1)
             td = env.step(td)["next"]
     deg = torch.stack(gaps) * (180 / math.pi)  # (T, B)

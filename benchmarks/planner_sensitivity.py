@@ -54,8 +54,7 @@ class NoisyGreedyLocal(GreedyLocalPlanner):
     def _normal(self, like: torch.Tensor) -> torch.Tensor:
         return torch.randn(like.shape, generator=self.generator).to(like.device, like.dtype)
 
-    def plan(self, td):
-        headings, score = self.information(td)
+    def choose(self, headings, score):
         if self.eps > 0 and self.perturb == "scores":
             score = score * (1.0 + self.eps * self._normal(score))
         heading = headings[score.argmax(-1)]

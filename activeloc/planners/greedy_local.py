@@ -262,6 +262,10 @@ class GreedyLocalPlanner(Planner):
             parts.append(gain.clamp_min(0.0).sum(-1))
         return headings, torch.cat(parts, -1).reshape(*batch, K)
 
-    def plan(self, td: TensorDictBase) -> torch.Tensor:
-        headings, gain = self.information(td)
+    def choose(self, headings: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
+        """The heading taken given :meth:`information`'s headings (K,) and gains (*B, K): the
+        best one (a subclass may choose otherwise) -> (*B,)."""
         return headings[gain.argmax(-1)]
+
+    def plan(self, td: TensorDictBase) -> torch.Tensor:
+        return self.choose(*self.information(td))
