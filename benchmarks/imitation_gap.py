@@ -44,7 +44,14 @@ def measure(env: ActiveLocalizationEnv, actor, planner, phases=(5, 15), drive="p
     relative regret."""
     scored = hasattr(planner, "information")
     steps = env.params.max_steps
-    bounds = [0, *(b for b in phases if 0 < b < steps), steps]
+    bounds = [0, *phases, steps]
+    if any(not isinstance(b, int) or b <= a for a, b in zip(bounds[:-1], bounds[1:], strict=True)):
+        raise ValueError(
+            f"phases must be increasing integers in [1, max_steps - 1 = {steps - 1}], "
+            f"got {list(phases)}"
+        )
+    if drive not in ("planner", "actor"):
+        raise ValueError(f"drive must be 'planner' or 'actor', got {drive!r}")
     gaps, regrets = [], []
     td = env.reset()
     with torch.no_grad():

@@ -27,6 +27,19 @@ def test_the_planner_against_itself_has_no_gap_and_no_regret():
         assert r["regret_mean"] == pytest.approx(0.0, abs=1e-6)
 
 
+@pytest.mark.parametrize(
+    "phases, drive", [((5, 2), "planner"), ((0, 4), "planner"), ((2, 8), "planner"), ((2,), "x")]
+)
+def test_bad_phases_or_drive_are_refused(phases, drive):
+    gap = benchmark("imitation_gap")
+    env = ActiveLocalizationEnv(
+        num_targets=2, sensor="range", grid_size=16, max_steps=8, batch_size=(2,), seed=0
+    )
+    planner = make_planner("greedy-local", env)
+    with pytest.raises(ValueError, match="phases" if drive == "planner" else "drive"):
+        gap.measure(env, planner, planner, phases=phases, drive=drive)
+
+
 def test_a_checkpoint_runs_on_its_own_env(tmp_path, capsys):
     spec = ModelSpec(
         obs="multimodal", sensor="range", num_targets=2, hidden=(16, 16), belief_stats=True
