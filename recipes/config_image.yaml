@@ -23,6 +23,7 @@ device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:
 resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
 init_from: null  # path to a checkpoint whose actor (same model fields; e.g. recipes/distill.py's) this run starts from
 run_dir: null  # output folder; null: runs/td3_image-<date>-<time>
+overwrite: false  # true: reuse a non-empty run_dir, replacing its files
 num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine (2: 1.2-1.3x the frames/s on an idle one, ~0.35x with a core busy; docs/learning.md); null: torch's default
 
 env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same settings

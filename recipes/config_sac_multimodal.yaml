@@ -10,6 +10,7 @@ seed: 0  # seeds torch and the training env (the evaluation episodes have their 
 device: null  # null or auto: cuda when available, else cpu; or cpu, cuda, cuda:1, ...
 resume: null  # path to a checkpoint (<run>/checkpoints/last.pt) to continue a killed run
 run_dir: null  # output folder; null: runs/sac_multimodal-<date>-<time>
+overwrite: false  # true: reuse a non-empty run_dir, replacing its files
 num_threads: 1  # torch CPU threads; 1 is robust on a busy 2-core machine; null: torch's default
 
 env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same settings
