@@ -13,7 +13,8 @@ import torch
 from activeloc.env import ActiveLocalizationEnv
 
 
-def main(argv=None):
+def run(argv=None) -> torch.Tensor:
+    """Run the demo with command-line arguments ``argv``; returns the final errors (episodes,)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--num-targets", type=int, default=4)
     parser.add_argument("--sensor", choices=("bearing", "range"), default="bearing")
@@ -46,5 +47,11 @@ def main(argv=None):
     return final
 
 
+def main(argv=None) -> int:
+    """The ``activeloc-demo`` / ``python -m activeloc.demo`` entry point: exit status 0."""
+    run(argv)
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
