@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import sys
 import time
 import warnings
@@ -18,13 +19,14 @@ import tqdm
 from omegaconf import DictConfig, OmegaConf
 
 from activeloc.checkpoint import CheckpointError, resume_config
-from activeloc.training.config import ConfigError, validate_config
+from activeloc.training.config import ConfigError, check_bool, validate_config
 
 __all__ = [
     "start_run",
     "crossed",
     "resolve_device",
     "make_run_dir",
+    "release_run_dir",
     "RunLogger",
     "make_logger",
     "mean_losses",
@@ -40,13 +42,15 @@ def start_run(cfg: DictConfig, recipe: str, obs: str, algorithm: str = "td3"):
     Returns ``(cfg, resumed, device, run_dir, logger)``; ``cfg`` is the resumed run's config
     when ``cfg.resume`` names a checkpoint (``resumed`` its state, else None).
     """
+    # The command line's, not the resumed checkpoint's: a run-control choice of this start.
+    overwrite = check_bool(cfg, "overwrite")
     cfg, resumed = resume_config(cfg)
     validate_config(cfg, obs=obs, algorithm=algorithm)
     device = resolve_device(cfg.device)
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
-    run_dir = make_run_dir(cfg, recipe)
+    run_dir = make_run_dir(cfg, recipe, overwrite=overwrite)
     return cfg, resumed, device, run_dir, make_logger(cfg, run_dir, resumed)
 
 
@@ -68,13 +72,164 @@ def resolve_device(name) -> torch.device:
     return device
 
 
-def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
-    """``cfg.run_dir`` or ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, created with its sub-folders."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    run_dir = Path(cfg.run_dir) if cfg.run_dir else Path("runs") / f"{recipe}-{stamp}"
+# What a run writes into its folder: ``overwrite=true`` deletes these (and nothing else) first.
+RUN_OUTPUTS = (
+    "checkpoints",
+    "plots",
+    "csv",
+    "wandb",
+    "tensorboard",
+    "mlruns",
+    "mlflow_run_id.txt",
+    "results.json",
+    "results.md",
+)
+# The lock a live run holds on its folder (its content: the holder's process id).
+LOCK_FILE = ".lock"
+_held: dict[Path, object] = {}  # resolved run folder -> the open, locked LOCK_FILE of this process
+
+
+def make_run_dir(cfg: DictConfig, recipe: str, overwrite: bool | None = None) -> Path:
+    """``cfg.run_dir`` or a new ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, locked for this run and
+    created with its sub-folders.
+
+    A ``run_dir`` that already holds files is refused (:class:`ConfigError`, before anything is
+    written) unless the run resumes from that folder's own checkpoint, or ``overwrite`` (default
+    ``cfg.overwrite``) is true, which deletes the previous run's :data:`RUN_OUTPUTS` first. A
+    folder that another live run holds is refused in every case: the run holds an OS lock on
+    ``<run_dir>/.lock`` until :func:`finish_run` (or :func:`release_run_dir`, or the end of its
+    process, a crash included), so the lock file a killed run leaves blocks nothing.
+    """
+    if overwrite is None:
+        overwrite = check_bool(cfg, "overwrite")
+    if not cfg.run_dir:
+        return _locked(_new_run_dir(recipe), reuse=True)
+    run_dir = Path(cfg.run_dir)
+    resuming_here = bool(cfg.resume) and (
+        Path(cfg.resume).resolve().parent.parent == run_dir.resolve()
+    )
+    if not (resuming_here or overwrite) and _has_files(run_dir):
+        raise ConfigError(_refusal(run_dir))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _locked(run_dir, reuse=resuming_here or overwrite)
+    if overwrite and not resuming_here:
+        for name in RUN_OUTPUTS:
+            path = run_dir / name
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            elif path.exists() or path.is_symlink():
+                path.unlink()
     for sub in ("checkpoints", "plots"):
-        (run_dir / sub).mkdir(parents=True, exist_ok=True)
+        (run_dir / sub).mkdir(exist_ok=True)
     return run_dir
+
+
+def release_run_dir(run_dir: Path | None = None) -> None:
+    """Release this process's lock on ``run_dir`` (None: on every folder it holds)."""
+    keys = list(_held) if run_dir is None else [Path(run_dir).resolve()]
+    for key in keys:
+        handle = _held.pop(key, None)
+        if handle is not None:
+            handle.close()  # closing the file releases its lock
+
+
+def _new_run_dir(recipe: str) -> Path:
+    """A folder no run has used: ``runs/<recipe>-<stamp>``, or with ``-2``, ``-3``, ... when
+    another run started in the same second."""
+    base = Path("runs") / f"{recipe}-{time.strftime('%Y%m%d-%H%M%S')}"
+    base.parent.mkdir(parents=True, exist_ok=True)
+    run_dir, n = base, 1
+    while True:
+        try:
+            run_dir.mkdir()  # atomic: of two runs asking for the same name, one gets it
+            return run_dir
+        except FileExistsError:
+            n += 1
+            run_dir = base.with_name(f"{base.name}-{n}")
+
+
+def _has_files(run_dir: Path) -> bool:
+    """Whether ``run_dir`` holds a file other than a lock file (empty sub-folders, such as a
+    start that failed leaves, do not count)."""
+    for root, _, files in os.walk(run_dir):
+        if any(not (f == LOCK_FILE and Path(root) == run_dir) for f in files):
+            return True
+    return False
+
+
+def _refusal(run_dir: Path) -> str:
+    holder = _holder(run_dir)
+    if holder is not None:
+        return _busy(run_dir, holder)
+    return (
+        f"run_dir={run_dir} already holds a run's files; continue that run with "
+        f"resume={run_dir / 'checkpoints' / 'last.pt'}, or start a fresh one with another "
+        "run_dir (or none: a new dated folder) or overwrite=true (deletes its previous outputs)"
+    )
+
+
+def _busy(run_dir: Path, holder: str) -> str:
+    return (
+        f"run_dir={run_dir} is in use by a live run (process {holder or '?'}); wait for it to "
+        "end or choose another run_dir"
+    )
+
+
+def _locked(run_dir: Path, reuse: bool) -> Path:
+    """Take this process's lock on ``run_dir`` (refused when another live run holds it); without
+    ``reuse``, refuse a folder that has gained files since :func:`make_run_dir` looked."""
+    key = run_dir.resolve()
+    release_run_dir(key)  # a run of this process that ended without finish_run (it raised)
+    handle = open(run_dir / LOCK_FILE, "a+")  # a+: the holder's id stays until the lock is ours
+    if not _try_lock(handle):
+        handle.seek(0)
+        holder = handle.read().strip()
+        handle.close()
+        raise ConfigError(_busy(run_dir, holder))
+    _held[key] = handle
+    if not reuse and _has_files(run_dir):
+        release_run_dir(key)
+        raise ConfigError(_refusal(run_dir))
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    return run_dir
+
+
+def _holder(run_dir: Path) -> str | None:
+    """The process id in ``run_dir``'s lock file while a live run holds it ('' if it wrote none
+    yet), else None."""
+    path = run_dir / LOCK_FILE
+    if not path.is_file():
+        return None
+    with open(path) as handle:  # read-only: a refused start writes nothing
+        if _try_lock(handle):
+            return None  # free (a killed run's file): closing the handle lets go again
+        handle.seek(0)
+        return handle.read().strip()
+
+
+if os.name == "nt":
+    import msvcrt
+
+    def _try_lock(handle) -> bool:
+        handle.seek(0)
+        try:
+            msvcrt.locking(handle.fileno(), msvcrt.LK_NBLCK, 1)
+        except OSError:
+            return False
+        return True
+
+else:
+    import fcntl
+
+    def _try_lock(handle) -> bool:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        return True
 
 
 class RunLogger:
@@ -349,6 +504,7 @@ def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, la
         results = final_evaluation(cfg, ckpt_path, device, run_dir, label=label)
         print((run_dir / "results.md").read_text())
     logger.close()
+    release_run_dir(run_dir)
     print(
         f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy checkpoint "
         f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
@@ -363,9 +519,13 @@ def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, la
 
 
 def run_or_exit(train, cfg) -> None:
-    """Run a recipe's ``train(cfg)``; bad configs and checkpoints exit 2 with a one-line error."""
+    """Run a recipe's ``train(cfg)``; bad configs and checkpoints exit 2 with a one-line error
+    (a run folder that is not empty or is in use is a bad config). The run folder's lock is
+    released however ``train`` ends."""
     try:
         train(cfg)
     except (ConfigError, CheckpointError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         sys.exit(2)
+    finally:
+        release_run_dir()
