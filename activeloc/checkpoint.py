@@ -23,6 +23,7 @@ key              content
 Example::
 
     policy = load_actor("runs/td3_image-.../checkpoints/last.pt", env)  # td -> td with "action"
+    policy = load_actor("pretrained:distill-bearing-m2", env)  # an actor shipped with the package
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from activeloc.models import ModelSpec, make_actor
+from activeloc.pretrained import resolve as resolve_pretrained
 
 __all__ = [
     "FORMAT",
@@ -91,10 +93,11 @@ def save_checkpoint(state: dict, path) -> Path:
 def load_checkpoint(path, map_location="cpu") -> dict:
     """Read a checkpoint safely (``weights_only=True``) and check that it is one of ours.
 
-    Raises ``FileNotFoundError`` if ``path`` does not exist and :class:`CheckpointError` if it
-    cannot be read or lacks the expected keys.
+    ``path`` may be ``"pretrained:<name>"``, an actor shipped with the package
+    (:mod:`activeloc.pretrained`). Raises ``FileNotFoundError`` if ``path`` does not exist and
+    :class:`CheckpointError` if it cannot be read or lacks the expected keys.
     """
-    path = Path(path)
+    path = resolve_pretrained(path)
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {str(path)!r} does not exist (or is not a file)")
     try:
@@ -204,7 +207,8 @@ def load_actor(path, env, device=None) -> DeployedActor:
     without per-target inputs beside the image (``belief_stats``, ``estimates``, ``vector``), for
     any number of targets; the multimodal actor (and the image one with ``vector``) needs the
     trained sensor, and the trained ``num_targets`` unless its ``actor_net`` is
-    ``"target_sum"`` (which reads m from the vector).
+    ``"target_sum"`` (which reads m from the vector). ``path`` may be ``"pretrained:<name>"``
+    (:func:`activeloc.pretrained.names` lists them).
     """
     device = torch.device(device) if device is not None else getattr(env, "device", None)
     state = load_checkpoint(path, map_location=device or "cpu")

@@ -83,11 +83,15 @@ def load_policy(name: str, env: ActiveLocalizationEnv, checkpoint: str | None = 
     """A policy (``td -> td`` writing ``"action"``) from its name.
 
     Planner names come from :func:`activeloc.planners.make_planner`; ``checkpoint`` (alias
-    ``td3``, its older name) loads the trained actor of any recipe's ``checkpoint`` file.
+    ``td3``, its older name) loads the trained actor of any recipe's ``checkpoint`` file, or of
+    ``"pretrained:<name>"``, an actor shipped with the package (:mod:`activeloc.pretrained`).
     """
     if name in CHECKPOINT_POLICIES:
         if checkpoint is None:
-            raise ValueError(f"--policy {name} needs --checkpoint PATH (a recipe's checkpoint)")
+            raise ValueError(
+                f"--policy {name} needs --checkpoint PATH (a recipe's checkpoint) or"
+                " pretrained:NAME (see --list-pretrained)"
+            )
         from activeloc.checkpoint import load_actor
 
         return load_actor(checkpoint, env)
@@ -477,7 +481,15 @@ def main(argv=None) -> int:
         help="planner name, or 'checkpoint' (alias 'td3') with --checkpoint",
     )
     ap.add_argument(
-        "--checkpoint", default=None, help="a recipe's checkpoint, for --policy checkpoint"
+        "--checkpoint",
+        default=None,
+        help="a recipe's checkpoint, for --policy checkpoint; or pretrained:NAME, an actor shipped"
+        " with the package (the env flags must be its training env's: see --list-pretrained)",
+    )
+    ap.add_argument(
+        "--list-pretrained",
+        action="store_true",
+        help="list the shipped actors (NAME, result, env flags) and exit",
     )
     ap.add_argument("--compare", default=None, help="comma-separated policies: Table I/II layout")
     ap.add_argument("--sensor", default="bearing", help="bearing | range (comma list w/ --compare)")
@@ -536,6 +548,11 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", default=None, help="save error-vs-step curves to this file")
     ap.add_argument("--markdown", default=None, help="with --compare: write the table here")
     args = ap.parse_args(argv)
+    if args.list_pretrained:
+        from activeloc.pretrained import listing
+
+        print(listing())
+        return 0
     if args.threads is not None:
         if args.threads < 1:
             print(f"error: --threads must be >= 1, got {args.threads}", file=sys.stderr)

@@ -1,0 +1,5 @@
+import sys
+
+from activeloc.pretrained import main
+
+sys.exit(main())
