@@ -9,13 +9,20 @@ theme:
     - navigation.sections
 nav:
   - Home: index.md
-  - The environment: env.md
-  - Extending: extending.md
-  - Using it from your code: integration.md
-  - Reproducing the tables: reproduce.md
+  - Getting started: getting-started.md
+  - How-to guides:
+      - A sensor, reward or planner of your own: extending.md
+      - Your own TorchRL algorithm: integration.md
+      - Training recipes: training.md
+      - GPU: gpu.md
+      - Scaling out with Ray: scaling.md
+      - Loggers: loggers.md
+      - Reproducing the tables: reproduce.md
+  - Reference:
+      - The environment: env.md
+      - API: api.md
   - Results: results.md
-  - Learning: learning.md
-  - API reference: api.md
+  - Experiment log: experiment-log.md
 plugins:
   - search
   - mkdocstrings:
@@ -33,3 +40,5 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.arithmatex:
       generic: true
+validation:
+  anchors: warn
