@@ -13,9 +13,20 @@
 # NUM_TARGETS=2,6,12 evaluates an image actor at other numbers of targets (Table III).
 # CHECKPOINT=best scores <run>/checkpoints/best.pt (a run with checkpoint.keep_best=true) into
 # EXPERIMENT_best_sSEED.{json,log}; with SKIP_TRAIN=1, of a run already trained.
+# A run folder that holds a run already is refused by the recipe: SKIP_TRAIN=1 scores that run,
+# `-- overwrite=true` trains it again from scratch.
 set -euo pipefail
-recipe=$1 exp=$2 seed=$3 compare=${4:-checkpoint}
-shift $(( $# < 4 ? $# : 4 ))
+if (( $# < 3 )); then
+    echo "usage: bash benchmarks/learned_rows.sh RECIPE EXPERIMENT SEED [COMPARE] [-- overrides]" >&2
+    exit 2
+fi
+recipe=$1 exp=$2 seed=$3
+shift 3
+compare=checkpoint
+if [[ $# -gt 0 && $1 != -- ]]; then
+    compare=$1
+    shift
+fi
 [[ ${1:-} == -- ]] && shift
 run=runs/learned/${exp}_s${seed}
 out=docs/data/learned
