@@ -162,6 +162,7 @@ def test_runs_without_a_run_dir_get_folders_of_their_own(tmp_path, monkeypatch):
         assert first != second
         assert first.parent == second.parent == Path("runs")
         assert second.name.startswith(f"{RECIPE}-")
+        assert all((d / sub).is_dir() for d in (first, second) for sub in ("checkpoints", "plots"))
     finally:
         R.release_run_dir()
 

@@ -103,7 +103,15 @@ def make_run_dir(cfg: DictConfig, recipe: str, overwrite: bool | None = None) ->
     if overwrite is None:
         overwrite = check_bool(cfg, "overwrite")
     if not cfg.run_dir:
-        return _locked(_new_run_dir(recipe), reuse=True)
+        run_dir = _locked(_new_run_dir(recipe), reuse=True)
+    else:
+        run_dir = _named_run_dir(cfg, overwrite)
+    for sub in ("checkpoints", "plots"):
+        (run_dir / sub).mkdir(exist_ok=True)
+    return run_dir
+
+
+def _named_run_dir(cfg: DictConfig, overwrite: bool) -> Path:
     run_dir = Path(cfg.run_dir)
     resuming_here = bool(cfg.resume) and (
         Path(cfg.resume).resolve().parent.parent == run_dir.resolve()
@@ -119,8 +127,6 @@ def make_run_dir(cfg: DictConfig, recipe: str, overwrite: bool | None = None) ->
                 shutil.rmtree(path)
             elif path.exists() or path.is_symlink():
                 path.unlink()
-    for sub in ("checkpoints", "plots"):
-        (run_dir / sub).mkdir(exist_ok=True)
     return run_dir
 
 
@@ -340,7 +346,7 @@ def _mlflow_logger(cfg: DictConfig, run_dir: Path, name: str, resuming: bool):
     from mlflow.exceptions import MlflowException
     from torchrl.record.loggers import MLFlowLogger
 
-    uri = OmegaConf.select(cfg, "logger.mlflow_tracking_uri", default=None)
+    uri = cfg.logger.mlflow_tracking_uri
     if uri is None:
         uri = (run_dir / "mlruns").resolve().as_uri()
     if uri.startswith("file:"):
