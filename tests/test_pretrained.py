@@ -28,7 +28,7 @@ def _env(record: dict, batch: int = 3, **over) -> ActiveLocalizationEnv:
 
 
 def test_the_distilled_static_cells_ship():
-    assert set(DISTILLED) & set(NAMES), f"no distilled actor ships; found {NAMES}"
+    assert set(DISTILLED) <= set(NAMES), f"missing: {sorted(set(DISTILLED) - set(NAMES))}"
     assert all(pretrained.path(n).stat().st_size < 1_000_000 for n in NAMES)
 
 
@@ -85,7 +85,8 @@ def test_the_cli_evaluates_a_pretrained_actor(capsys):
     res = json.loads(capsys.readouterr().out)
     assert res["config"]["checkpoint"] == f"pretrained:{name}" and res["episodes"] == 2
     assert ev.main(["--list-pretrained"]) == 0
-    assert all(n in capsys.readouterr().out for n in NAMES)
+    listed = capsys.readouterr().out
+    assert all(f"{n}: final error" in listed for n in NAMES)
     assert ev.main([*args[:3], "pretrained:nope", "--grid-size", "16", "--episodes", "2"]) == 2
     assert "unknown pretrained actor 'nope'" in capsys.readouterr().err
     with pytest.raises(SystemExit):

@@ -177,6 +177,7 @@ def export(checkpoint, name: str, *, evaluation, train: str, folder: Path | None
                 f"actor's episodes ({'; '.join(differ)})"
             )
     kept = {k: state[k] for k in KEPT if k in state}
+    kept["config"] = {**state["config"], "run_dir": None}  # the run's folder stays behind
     kept["pretrained"] = {
         "final_error_mean": round(result["final_error_mean"], 5),
         "final_error_std": round(result["final_error_std"], 5),
