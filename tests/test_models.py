@@ -12,13 +12,16 @@ from torchrl.objectives import TD3Loss
 
 from activeloc.models import (
     ModelSpec,
+    StateEncoder,
     TargetSumActorNet,
     heading_spec,
     make_actor,
+    make_actor_head,
     make_critic,
     make_sac_actor,
     make_value,
     robot_image,
+    state_size,
 )
 from activeloc.transforms import BeliefImage
 
@@ -41,23 +44,38 @@ def fake_td(spec: ModelSpec, batch, dtype=torch.uint8, seed=0) -> TensorDict:
     )
 
 
+def encode_state(spec: ModelSpec, actor, td: TensorDict) -> TensorDict:
+    """``td`` with the image critic's input ``state``: :class:`StateEncoder` on the actor's
+    encoder (the next observations are the same ones)."""
+    td = td.clone()
+    td["next"] = td.select(*spec.obs_keys).clone()
+    return StateEncoder(actor, spec)(td)
+
+
 @pytest.mark.parametrize("obs", ["image", "multimodal"])
 @pytest.mark.parametrize("batch", [(), (5,), (3, 4)])
 def test_actor_and_critic_shapes(obs, batch):
     spec = ModelSpec(obs=obs, image_size=16, num_targets=3)
     td = fake_td(spec, batch)
     actor, critic = make_actor(spec), make_critic(spec)
-    out = critic(actor(td.exclude("action")))
+    out = actor(td.exclude("action"))
+    if obs == "image":  # the critic reads the shared encoder's features
+        out = encode_state(spec, actor, out)
+        assert out["state"].shape == (*batch, state_size(spec))
+    out = critic(out)
     assert out["action"].shape == (*batch, 1)
     assert out["state_action_value"].shape == (*batch, 1)
     assert (out["action"].abs() <= F32_PI).all()
 
 
 def test_multimodal_input_width_follows_sensor_and_encoding():
-    assert ModelSpec(obs="multimodal", num_targets=4).observation_size() == 2 + 4 * 4
-    assert ModelSpec(obs="multimodal", num_targets=4, sensor="range").observation_size() == 14
-    spec = ModelSpec(obs="multimodal", num_targets=4, bearing_encoding="angle")
+    paper = dict(obs="multimodal", num_targets=4, belief_stats=False, time_feature=False)
+    assert ModelSpec(**paper).observation_size() == 2 + 4 * 4
+    assert ModelSpec(**paper, sensor="range").observation_size() == 14
+    spec = ModelSpec(**paper, bearing_encoding="angle")
     assert spec.observation_size() == 14
+    # the defaults add per target the 6 belief statistics, and the remaining time
+    assert ModelSpec(obs="multimodal", num_targets=4).observation_size() == 2 + 4 * 10 + 1
 
 
 def _actor_with_preactivation(spec: ModelSpec, u: float):
@@ -71,7 +89,8 @@ def _actor_with_preactivation(spec: ModelSpec, u: float):
 
 
 def test_paper_actor_is_pi_tanh_and_saturates_at_plus_minus_pi():
-    spec = ModelSpec(obs="multimodal", num_targets=2)  # heading_scale 1: the paper's pi tanh(u)
+    # heading_scale 1: the paper's pi tanh(u)
+    spec = ModelSpec(obs="multimodal", num_targets=2, heading="tanh", heading_scale=1.0)
     td = fake_td(spec, (4,)).exclude("action")
     for u, expected in [(1e4, math.pi), (-1e4, -math.pi), (0.3, math.pi * math.tanh(0.3))]:
         a = _actor_with_preactivation(spec, u)(td.clone())["action"]
@@ -79,7 +98,7 @@ def test_paper_actor_is_pi_tanh_and_saturates_at_plus_minus_pi():
 
 
 def test_scaled_actor_wraps_past_the_seam_into_minus_pi_pi():
-    spec = ModelSpec(obs="multimodal", num_targets=2, heading_scale=2.0)
+    spec = ModelSpec(obs="multimodal", num_targets=2, heading="tanh", heading_scale=2.0)
     td = fake_td(spec, (4,)).exclude("action")
     u = math.atanh(0.75)  # 2 pi tanh(u) = 1.5 pi, the same heading as -0.5 pi
     a = _actor_with_preactivation(spec, u)(td.clone())["action"]
@@ -109,26 +128,37 @@ def test_critic_sees_headings_pi_and_minus_pi_as_the_same_move():
 
 
 def test_image_critic_depends_on_the_image_and_the_position():
-    spec = ModelSpec(obs="image", image_size=16)
-    critic = make_critic(spec)
+    # the paper's image state: the position (no vector, no extras) beside the latent
+    spec = ModelSpec(
+        obs="image", image_size=16, vector=False, belief_stats=False, time_feature=False
+    )
+    actor, critic = make_actor(spec), make_critic(spec)
+
+    def q_of(td):
+        return critic(encode_state(spec, actor, td))["state_action_value"]
+
     td = fake_td(spec, (3,))
-    q = critic(td.clone())["state_action_value"]
+    q = q_of(td)
     moved = td.clone().set("robot_position", td["robot_position"].flip(0))
     other = td.clone().set("belief_image", 255 - td["belief_image"])
-    assert not torch.allclose(q, critic(moved)["state_action_value"])
-    assert not torch.allclose(q, critic(other)["state_action_value"])
+    assert not torch.allclose(q, q_of(moved))
+    assert not torch.allclose(q, q_of(other))
 
 
 @pytest.mark.slow
 def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
     # The twin critics are evaluated with vmap over stacked parameters, which batch norm's
-    # in-place running statistics would break: the trunk uses group norm.
+    # in-place running statistics would break: the trunk uses group norm. The encoder is the
+    # actor's, shared with the critics through StateEncoder's "state".
     spec = ModelSpec(obs="image", encoder="resnet34", image_size=32)
     actor, critic = make_actor(spec), make_critic(spec)
-    conv1 = critic.module.encoder.trunk.net.conv1
+    encoder = actor[0].module.encoder
+    conv1 = encoder.trunk.net.conv1
     assert conv1.in_channels == 1
-    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in critic.modules())
-    loss = TD3Loss(actor, critic, action_spec=heading_spec(), num_qvalue_nets=2)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in actor.modules())
+    loss = TD3Loss(
+        make_actor_head(spec, actor), critic, action_spec=heading_spec(), num_qvalue_nets=2
+    )
     td = fake_td(spec, (2,))
     td["next"] = (
         fake_td(spec, (2,), seed=1)
@@ -141,9 +171,10 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
             }
         )
     )
-    q_loss, _ = loss.value_loss(td)
+    q_loss, _ = loss.value_loss(StateEncoder(actor, spec)(td))
     q_loss.backward()
     assert torch.isfinite(q_loss)
+    assert conv1.weight.grad is not None and conv1.weight.grad.abs().sum() > 0
 
 
 @pytest.mark.parametrize(
@@ -159,7 +190,7 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
         ({"robot_channel": 1}, "model.robot_channel"),
         ({"actor_net": "gnn"}, "model.actor_net"),
         ({"actor_net": "target_sum", "heading": "atan2"}, "model.actor_net"),  # image
-        ({"obs": "multimodal", "actor_net": "target_sum"}, "model.actor_net"),  # tanh heading
+        ({"obs": "multimodal", "actor_net": "target_sum", "heading": "tanh"}, "model.actor_net"),
         ({"heading_bins": 2}, "model.heading_bins"),
         ({"activation": "gelu"}, "model.activation"),
     ],
@@ -219,14 +250,22 @@ def test_robot_image_marks_the_robot_in_the_belief_images_frame():
 
 
 def test_robot_channel_feeds_the_position_to_the_convolutions():
-    spec = ModelSpec(obs="image", image_size=16, robot_channel=True)
+    # the robot channel reads the raw position: no vector (and here no extras by the position)
+    spec = ModelSpec(
+        obs="image",
+        image_size=16,
+        robot_channel=True,
+        vector=False,
+        belief_stats=False,
+        time_feature=False,
+    )
     actor, critic = make_actor(spec), make_critic(spec)
-    assert critic.module.encoder.trunk.net[0].in_channels == 2
+    encoder = actor[0].module.encoder  # the critic reads its features ("state")
+    assert encoder.trunk.net[0].in_channels == 2
     td = fake_td(spec, (3, 2))
-    out = critic(actor(td.exclude("action")))
+    out = critic(encode_state(spec, actor, actor(td.exclude("action"))))
     assert out["action"].shape == (3, 2, 1) and out["state_action_value"].shape == (3, 2, 1)
     # with the position's direct input cut off, a move still changes the value: through the channel
-    encoder = critic.module.encoder
     x, pos = td["belief_image"][0], td["robot_position"][0]
     with torch.no_grad():
         a = encoder.fc(encoder.trunk(torch.cat((x.float() / 255, robot_image(pos, 20.0, 16)), -3)))
