@@ -62,7 +62,15 @@ LEGACY_FORMATS = {"activeloc.td3": 1}
 REQUIRED_KEYS = ("format", "version", "model", "actor")
 TRAINING_KEYS = ("loss", "optim", "progress", "rng", "config")
 # Run-control fields a resumed run takes from the command line; the rest comes from the checkpoint.
-RESUME_OVERRIDABLE = ("device", "resume", "run_dir", "collector.total_frames", "logger", "eval")
+RESUME_OVERRIDABLE = (
+    "device",
+    "resume",
+    "run_dir",
+    "overwrite",
+    "collector.total_frames",
+    "logger",
+    "eval",
+)
 
 
 class CheckpointError(ValueError):
@@ -295,31 +303,29 @@ def _legacy_optim(state: dict) -> dict:
 
 
 def load_loss_state(loss, saved: dict) -> None:
-    """``loss.load_state_dict(saved)``, around the entries that view other parameters.
-
-    A TD3 loss whose critics share the actor's encoder (``model.shared_encoder``) holds the
-    critics' encoder entries as expanded views of the actor's parameters, which cannot be
-    written to. They are loaded through the actor's entries and then checked against the saved
-    values; any other missing or unexpected entry is a :class:`CheckpointError`.
-    """
-    current = loss.state_dict(keep_vars=True)
-    views = {k for k, v in current.items() if v.dim() and v.shape[0] > 1 and v.stride(0) == 0}
-    result = loss.load_state_dict({k: v for k, v in saved.items() if k not in views}, strict=False)
-    missing = sorted(set(result.missing_keys) - views)
-    if missing or result.unexpected_keys:
+    """``loss.load_state_dict(saved)``; a state for other networks is a :class:`CheckpointError`
+    (e.g. a 0.1 TD3 image run, whose loss also held the encoder: evaluate it, or start a new
+    run from its actor with ``init_from``)."""
+    current = loss.state_dict()
+    missing, unexpected = sorted(set(current) - set(saved)), sorted(set(saved) - set(current))
+    if missing or unexpected:
         raise CheckpointError(
             "checkpoint's loss state does not fit these networks: missing "
-            f"{missing[:5]}, unexpected {sorted(result.unexpected_keys)[:5]}"
+            f"{missing[:5]}, unexpected {unexpected[:5]}"
         )
-    for key in sorted(views):
-        if key not in saved or not torch.equal(current[key].detach().cpu(), saved[key].cpu()):
-            raise CheckpointError(
-                f"checkpoint's loss state: {key!r} should equal the actor parameter it shares"
-            )
+    loss.load_state_dict(saved)
 
 
-def restore_training_state(state, loss, optimizers: dict, env, exploration=None) -> dict:
-    """Load a :func:`training_state` into freshly built objects; returns the progress dict."""
+def restore_training_state(
+    state, loss, optimizers: dict, env, exploration=None, actor=None
+) -> dict:
+    """Load a :func:`training_state` into freshly built objects; returns the progress dict.
+
+    ``actor``: the deployed actor, when it holds weights the loss does not (TD3's image
+    encoder, which the loss's networks read as features).
+    """
+    if actor is not None:
+        actor.load_state_dict(state["actor"])
     load_loss_state(loss, state["loss"])
     saved = _legacy_optim(state)
     missing = sorted(set(optimizers) - set(saved))
@@ -353,30 +359,46 @@ def resume_config(cfg: DictConfig) -> tuple[DictConfig, dict | None]:
         if key not in state:
             raise CheckpointError(f"{str(path)!r} holds no training state (no {key!r}) to resume")
     saved = OmegaConf.create(state["config"])
+    known, stored = _flat_keys(cfg), _flat_keys(saved)
+
+    def overridable(key):
+        return any(key == o or key.startswith(o + ".") for o in RESUME_OVERRIDABLE)
+
     ignored = [
         k
-        for k in _flat_keys(saved) | _flat_keys(cfg)
-        if not any(k == o or k.startswith(o + ".") for o in RESUME_OVERRIDABLE)
-        and OmegaConf.select(saved, k) != OmegaConf.select(cfg, k)
+        for k in known & stored
+        if not overridable(k) and OmegaConf.select(saved, k) != OmegaConf.select(cfg, k)
     ]
     if ignored:
         warnings.warn(
             f"resume: keeping the checkpoint's values of {sorted(ignored)}, not the command line's",
             stacklevel=2,
         )
-    merged = saved.copy()
+    retired = sorted(k for k in stored - known if not overridable(k))
+    if retired:
+        warnings.warn(f"resume: the checkpoint's {retired} are no longer options", stacklevel=2)
+    # The current config with the checkpoint's values: a field the run's version did not have
+    # takes today's default.
+    merged = cfg.copy()
     OmegaConf.set_struct(merged, False)
-    for key in RESUME_OVERRIDABLE:
-        OmegaConf.update(merged, key, OmegaConf.select(cfg, key), merge=False)
+    for key in sorted(known & stored):
+        if not overridable(key):
+            OmegaConf.update(merged, key, OmegaConf.select(saved, key), merge=False)
     if path.parent.name == "checkpoints" and not cfg.run_dir:
         merged.run_dir = str(path.parent.parent)
     OmegaConf.set_struct(merged, True)
     return merged, state
 
 
+# Config mappings whose keys are the user's (any EnvParams field, a planner's keywords): one value.
+OPEN_MAPPINGS = ("env.extra", "dagger.expert_kwargs")
+
+
 def _flat_keys(cfg, prefix="") -> set:
+    """The dotted leaf keys of a config (an :data:`OPEN_MAPPINGS` entry is one leaf)."""
     out = set()
     for k, v in cfg.items():
         key = f"{prefix}{k}"
-        out |= _flat_keys(v, key + ".") if isinstance(v, DictConfig) else {key}
+        nested = isinstance(v, DictConfig) and key not in OPEN_MAPPINGS
+        out |= _flat_keys(v, key + ".") if nested else {key}
     return out

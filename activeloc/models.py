@@ -1,14 +1,15 @@
 """Actor, twin-critic and state-value networks on the belief image or the multimodal vector.
 
-TD3 uses :func:`make_actor` and :func:`make_critic`; SAC :func:`make_sac_actor` (TanhNormal) and
-:func:`make_critic`; PPO :func:`make_ppo_actor` (the SAC actor writing its log-probability) and
-:func:`make_value` (V(s), no action input).
+TD3 uses :func:`make_actor` and :func:`make_critic` (on the image, also :class:`StateEncoder`
+and :func:`make_actor_head`); SAC :func:`make_sac_actor` (TanhNormal) and :func:`make_critic`;
+PPO :func:`make_ppo_actor` (the SAC actor writing its log-probability) and :func:`make_value`
+(V(s), no action input).
 
 =============  ==========================================  ===================================
 obs            actor reads                                 critic reads
 =============  ==========================================  ===================================
-``image``      ``belief_image`` (*B, 1, S, S), uint8 or     the same, plus ``action`` (*B, 1)
-               float, and ``robot_position`` (*B, 2)
+``image``      ``belief_image`` (*B, 1, S, S), uint8 or     ``state`` (the actor encoder's
+               float, and ``robot_position`` (*B, 2)        features) and ``action`` (*B, 1)
 ``multimodal`` ``observation`` (*B, D)                     ``observation`` and ``action``
 =============  ==========================================  ===================================
 
@@ -23,13 +24,13 @@ and stays there (a CPU run's image actor ended at a constant -pi). With ``k = 2`
 is reached with ``|tanh(u)| <= 1/2`` and the seam is crossed smoothly; the output is wrapped
 back to (-pi, pi]. ``heading="atan2"`` (the TD3 configs' default) removes the seam
 altogether: the actor emits two numbers (x, y) and the heading is atan2(y, x), so no heading
-sits in a saturated region (docs/learning.md measures the difference).
+sits in a saturated region (the experiment log measures the difference).
 
 Example::
 
     spec = ModelSpec(obs="image", image_size=32, num_targets=2)
     actor = make_actor(spec)     # td -> td with "action"
-    critic = make_critic(spec)   # td -> td with "state_action_value"
+    critic = make_critic(spec)   # td with "state" (StateEncoder) -> "state_action_value"
     value = make_value(spec)     # td -> td with "state_value"
 """
 
@@ -39,7 +40,13 @@ import math
 from dataclasses import asdict, dataclass, fields
 
 import torch
-from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from tensordict import TensorDictBase
+from tensordict.nn import (
+    NormalParamExtractor,
+    TensorDictModule,
+    TensorDictModuleBase,
+    TensorDictSequential,
+)
 from torch import nn
 from torchrl.data import Bounded
 from torchrl.modules import MLP, ProbabilisticActor, TanhModule, TanhNormal, ValueOperator
@@ -55,7 +62,10 @@ __all__ = [
     "ImageStateEncoder",
     "robot_image",
     "make_actor",
+    "make_actor_head",
     "make_critic",
+    "StateEncoder",
+    "state_size",
     "make_sac_actor",
     "make_ppo_actor",
     "make_value",
@@ -76,30 +86,42 @@ IMAGE_DTYPES = ("uint8", "float32")
 HEADINGS = ("tanh", "atan2")
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}  # ModelSpec.activation -> the heads' class
 ACTOR_NETS = ("mlp", "target_sum")
+RETIRED_FIELDS = ("shared_encoder", "frozen_encoder")  # ModelSpec.from_dict drops them
+# What a saved spec without a field means: the 0.1 defaults (every file written since holds
+# every field); ModelSpec.from_dict reads a missing field as this.
+LEGACY_DEFAULTS = {
+    "latent_dim": 128,
+    "activation": "tanh",
+    "heading_scale": 1.0,
+    "heading": "tanh",
+    "belief_stats": False,
+    "time_feature": False,
+    "vector": False,
+}
 
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """Everything needed to rebuild the networks and their observation (saved in checkpoints)."""
+    """Everything needed to rebuild the networks and their observation (saved in checkpoints).
+
+    The defaults are the recipes' (``recipes/model/*.yaml``; a test holds them equal). A file
+    written before a field existed, or by 0.1, whose defaults differed, is read with
+    :data:`LEGACY_DEFAULTS` for the fields it lacks (:meth:`from_dict`).
+    """
 
     obs: str = "image"
     encoder: str = "small_cnn"  # image only: "small_cnn" (CPU) or "resnet34" (paper)
     image_size: int = 32  # S of the S x S belief image
     image_dtype: str = "uint8"  # how the env writes the image (uint8 is 4x smaller in replay)
     antialias: bool = True  # antialiased resize of the G x G image (see BeliefImage)
-    latent_dim: int = 128  # c of the paper's latent l_t
+    latent_dim: int = 16  # c of the image encoder's latent l_t (the paper's: 128)
     encoder_hidden: tuple = (256, 256)  # the two hidden layers of the three FC layers
     hidden: tuple = (256, 256)  # actor / critic MLP heads
-    # the heads' hidden activation: "tanh" (TorchRL's MLP default, which every network had
-    # before the field; files without it) or "relu" (the authors' TD3 networks, as Fujimoto's;
-    # the recipes' default since 2026-12-17). Their cost depends on the CPU: tanh was ~16% of a
-    # multimodal update on one machine, as cheap as ReLU on another (docs/learning.md)
-    activation: str = "tanh"
-    heading_scale: float = 1.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
-    # TD3 actor's output: "tanh" (wrap(k pi tanh(u)), the paper's with k = 1) or "atan2" (two
-    # outputs (x, y), heading = atan2(y, x): no seam and no saturation). Files without the
-    # field were all "tanh".
-    heading: str = "tanh"
+    activation: str = "relu"  # the heads' hidden activation: "relu" or "tanh"
+    heading_scale: float = 2.0  # k of heading = wrap(k pi tanh(u)); 1: the paper's pi tanh(u)
+    # TD3 actor's output: "atan2" (two outputs (x, y), heading = atan2(y, x): no seam and no
+    # saturation) or "tanh" (wrap(k pi tanh(u)), the paper's with k = 1)
+    heading: str = "atan2"
     area_size: float = 20.0  # L: positions are fed as p / L
     sensor: str = "bearing"
     num_targets: int = 2  # the multimodal vector's size depends on it; the image does not
@@ -107,36 +129,30 @@ class ModelSpec:
     bearing_encoding: str = "cossin"  # multimodal: bearings as (cos, sin) or raw angles
     # + per-target belief mean, std, corr, entropy (6m): in the multimodal vector, or (image)
     # as a ``belief_stats`` input next to the position; an image actor then has a fixed m
-    belief_stats: bool = False
-    time_feature: bool = False  # + remaining episode time (vector entry, or time_left by p_t)
+    belief_stats: bool = True
+    time_feature: bool = True  # + remaining episode time (vector entry, or time_left by p_t)
     # image: a second input channel marking the robot's position (a one-pixel Gaussian drawn
     # by the encoder from robot_position), so the convolutions see it beside the beliefs
     robot_channel: bool = False
     max_steps: int = 50  # the env's episode length: scales the time feature
     # multimodal actor's network: "mlp" (the whole vector into one MLP) or "target_sum" (one MLP
     # shared by the targets scores heading_bins headings per target, the scores are summed over
-    # the targets, as greedy-local sums their informations: TargetSumActorNet). Files without
-    # the field were all "mlp".
+    # the targets, as greedy-local sums their informations: TargetSumActorNet)
     actor_net: str = "mlp"
     heading_bins: int = 36  # target_sum: K candidate headings 2 pi k / K scored per target
-    # image, TD3: one encoder (CNN + FC trunk) for the actor and both critics, trained by the
-    # critic loss alone; the actor's head reads its features detached (as DrQ-v2 does). Files
-    # without the field were all False (each network had its own encoder).
-    shared_encoder: bool = False
-    # with shared_encoder: the encoder keeps its random initial weights, trained by no loss (the
-    # authors' code encodes the image with a random, never-trained network in the env)
-    frozen_encoder: bool = False
     # image: + the filter's target estimates (``target_estimate``, the argmax cells, m x 2, / L)
     # next to the position, as the authors' image state has them (their ``augment_state``); an
-    # image actor then has a fixed m. Files without the field were all False.
+    # image actor then has a fixed m
     estimates: bool = False
     # image: the networks read the multimodal vector (``observation``: position, measurements,
     # estimates, and with belief_stats / time_feature their parts, scaled by ``normalize``)
     # beside the image latent, in place of robot_position / time_left / belief_stats; an image
-    # actor then has a fixed m. Files without the field were all False.
-    vector: bool = False
+    # actor then has a fixed m. None: true for the image, false for the multimodal vector
+    vector: bool | None = None
 
     def __post_init__(self):
+        if self.vector is None:
+            object.__setattr__(self, "vector", self.obs == "image")
         object.__setattr__(self, "encoder_hidden", tuple(int(h) for h in self.encoder_hidden))
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
 
@@ -168,8 +184,6 @@ class ModelSpec:
             "belief_stats",
             "time_feature",
             "robot_channel",
-            "shared_encoder",
-            "frozen_encoder",
             "estimates",
             "vector",
         ):
@@ -177,8 +191,6 @@ class ModelSpec:
                 fail(name, "true or false")
         if self.robot_channel and self.obs != "image":
             fail("robot_channel", "false for obs='multimodal' (it is a channel of the image)")
-        if self.shared_encoder and self.obs != "image":
-            fail("shared_encoder", "false for obs='multimodal' (the image nets have the encoder)")
         if self.estimates and self.obs != "image":
             fail("estimates", "false for obs='multimodal' (its vector holds the estimates)")
         if self.vector and self.obs != "image":
@@ -186,8 +198,6 @@ class ModelSpec:
         if self.vector and (self.estimates or self.robot_channel):
             fail("vector", "false with model.estimates or model.robot_channel (the vector holds "
                  "the estimates, and the robot channel reads the raw position)")  # fmt: skip
-        if self.frozen_encoder and not self.shared_encoder:
-            fail("frozen_encoder", "false unless model.shared_encoder is true (one frozen encoder)")
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
             fail("max_steps", "an integer >= 1")
         if self.max_steps < 1:
@@ -265,6 +275,10 @@ class ModelSpec:
     @classmethod
     def from_dict(cls, d: dict) -> ModelSpec:
         known = {f.name for f in fields(cls)}
+        # Fields of 0.1 files that no longer shape the actor: how TD3 trained the image encoder
+        # (each network its own, or one shared; kept frozen). The actor is built the same.
+        d = {k: v for k, v in d.items() if k not in RETIRED_FIELDS}
+        d = {**{k: v for k, v in LEGACY_DEFAULTS.items() if k in known}, **d}
         unknown = set(d) - known
         if unknown:
             raise ValueError(
@@ -405,13 +419,7 @@ class ImageStateEncoder(nn.Module):
         )
         self.area_size = spec.area_size
         self.estimates, self.vector = spec.estimates, spec.vector
-        if spec.vector:  # the whole multimodal vector in place of the position and its extras
-            beside = spec.observation_size()
-        else:
-            stats = 6 * spec.num_targets if spec.belief_stats else 0
-            est = 2 * spec.num_targets if spec.estimates else 0
-            beside = 2 + int(spec.time_feature) + stats + est
-        self.out_features = beside + spec.latent_dim
+        self.out_features = state_size(spec)
 
     def forward(self, image: torch.Tensor, position: torch.Tensor, *extra) -> torch.Tensor:
         """``extra``: ``time_left``, ``belief_stats`` and / or ``target_estimate``, as
@@ -447,26 +455,6 @@ class ImageActorNet(nn.Module):
 
     def forward(self, image, position, *extra):
         return self.head(self.encoder(image, position, *extra))  # (*B, 1), pre-tanh
-
-
-class ImageCriticNet(nn.Module):
-    """Q(image, position[, time_left][, belief_stats], heading); ``encoder``: an existing
-    :class:`ImageStateEncoder` to share (``spec.shared_encoder``) instead of a new one."""
-
-    def __init__(self, spec: ModelSpec, encoder: ImageStateEncoder | None = None):
-        super().__init__()
-        self.encoder = ImageStateEncoder(spec) if encoder is None else encoder
-        self.head = MLP(
-            in_features=self.encoder.out_features + 2,
-            out_features=1,
-            num_cells=list(spec.hidden),
-            activation_class=ACTIVATIONS[spec.activation],
-        )
-
-    def forward(self, image, position, *rest):
-        *extra, action = rest
-        state = self.encoder(image, position, *extra)
-        return self.head(torch.cat((state, _action_features(action)), -1))  # (*B, 1)
 
 
 class VectorActorNet(nn.Module):
@@ -546,18 +534,34 @@ class TargetSumActorNet(nn.Module):
         return torch.softmax(scores, -1) @ self.directions  # (*B, 2)
 
 
-class VectorCriticNet(nn.Module):
+class CriticNet(nn.Module):
+    """Q(state, heading) (*B, 1): an MLP on the state and the heading as (cos a, sin a).
+
+    The state is the multimodal ``observation`` (*B, D) or, for the image networks, the shared
+    encoder's output ``state`` (*B, ``state_size(spec)``), which :class:`StateEncoder` writes.
+    """
+
     def __init__(self, spec: ModelSpec):
         super().__init__()
         self.head = MLP(
-            in_features=spec.observation_size() + 2,
+            in_features=state_size(spec) + 2,
             out_features=1,
             num_cells=list(spec.hidden),
             activation_class=ACTIVATIONS[spec.activation],
         )
 
-    def forward(self, observation, action):
-        return self.head(torch.cat((observation, _action_features(action)), -1))
+    def forward(self, state, action):
+        return self.head(torch.cat((state, _action_features(action)), -1))
+
+
+def _heading_modules(spec: ModelSpec, device=None) -> list:
+    """The actor's last steps, ``param`` -> ``action``: atan2, or the tanh (and its wrap)."""
+    if spec.heading == "atan2":
+        return [TensorDictModule(Atan2Heading(), in_keys=["param"], out_keys=["action"])]
+    parts = [TanhModule(in_keys=["param"], out_keys=["action"], spec=tanh_spec(spec, device))]
+    if spec.heading_scale > 1:
+        parts.append(TensorDictModule(WrapHeading(), in_keys=["action"], out_keys=["action"]))
+    return parts
 
 
 def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
@@ -574,36 +578,66 @@ def make_actor(spec: ModelSpec, device=None) -> TensorDictSequential:
     else:
         net = VectorActorNet(spec, n_out)
     module = TensorDictModule(net.to(device), in_keys=spec.obs_keys, out_keys=["param"])
-    if spec.heading == "atan2":
-        head = TensorDictModule(Atan2Heading(), in_keys=["param"], out_keys=["action"])
-        return TensorDictSequential(module, head)
-    parts = [
-        module,
-        TanhModule(in_keys=["param"], out_keys=["action"], spec=tanh_spec(spec, device)),
-    ]
-    if spec.heading_scale > 1:
-        parts.append(TensorDictModule(WrapHeading(), in_keys=["action"], out_keys=["action"]))
-    return TensorDictSequential(*parts)
+    return TensorDictSequential(module, *_heading_modules(spec, device))
 
 
-def make_critic(spec: ModelSpec, device=None, actor=None) -> ValueOperator:
+def state_size(spec: ModelSpec) -> int:
+    """Width of the state the actor's and critic's heads read: the multimodal vector, or the
+    image encoder's (position or vector, extras, latent)."""
+    if spec.obs == "multimodal":
+        return spec.observation_size()
+    if spec.vector:
+        beside = spec.observation_size()
+    else:
+        stats = 6 * spec.num_targets if spec.belief_stats else 0
+        est = 2 * spec.num_targets if spec.estimates else 0
+        beside = 2 + int(spec.time_feature) + stats + est
+    return beside + spec.latent_dim
+
+
+class StateEncoder(TensorDictModuleBase):
+    """The image actor's encoder as a step of the TD3 update (DrQ-v2's scheme): one encoder
+    for the actor and both critics, trained by the critic loss.
+
+    Writes ``state`` (the observations' features, with their graph, so the critic loss's
+    gradient reaches the encoder) and ``("next", "state")`` (the next observations', without
+    gradient: the target is computed from the online encoder, as in DrQ-v2). The TD3 loss's
+    networks then read ``state``: :func:`make_actor_head` and :func:`make_critic`. The encoder
+    is the deployed actor's own module (:func:`make_actor`), so training it trains that actor.
+    """
+
+    def __init__(self, actor: TensorDictSequential, spec: ModelSpec):
+        super().__init__()
+        self.encoder = actor[0].module.encoder
+        self.obs_keys = list(spec.obs_keys)
+        self.in_keys = [*self.obs_keys, *(("next", k) for k in self.obs_keys)]
+        self.out_keys = ["state", ("next", "state")]
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        td.set("state", self.encoder(*(td.get(k) for k in self.obs_keys)))
+        with torch.no_grad():
+            td.set(("next", "state"), self.encoder(*(td.get(("next", k)) for k in self.obs_keys)))
+        return td
+
+
+def make_actor_head(spec: ModelSpec, actor: TensorDictSequential) -> TensorDictSequential:
+    """The image actor minus its encoder, ``state`` -> ``action``: the actor that the TD3 loss
+    trains on :class:`StateEncoder`'s features (the same head module and parameters as
+    ``actor``'s, so the deployed actor learns with it)."""
+    head = actor[0].module.head
+    device = next(head.parameters()).device
+    module = TensorDictModule(head, in_keys=["state"], out_keys=["param"])
+    return TensorDictSequential(module, *_heading_modules(spec, device))
+
+
+def make_critic(spec: ModelSpec, device=None) -> ValueOperator:
     """One critic ``td -> td`` writing ``state_action_value`` (*B, 1); TD3Loss makes the twin.
 
-    With ``spec.shared_encoder`` the critic's encoder is ``actor``'s (:func:`make_actor`'s
-    module, the same parameters), so ``actor`` is required then.
+    Multimodal: Q(observation, action). Image: Q(state, action) on the shared encoder's
+    ``state`` (:class:`StateEncoder`), so the twin critics and the actor read one encoder.
     """
-    if spec.shared_encoder:
-        if actor is None:
-            raise ValueError(
-                "model.shared_encoder: the critic shares the actor's encoder, so pass the actor "
-                "(make_critic(spec, device, actor=actor))"
-            )
-        net = ImageCriticNet(spec, encoder=actor[0].module.encoder)
-    elif spec.obs == "image":
-        net = ImageCriticNet(spec)
-    else:
-        net = VectorCriticNet(spec)
-    return ValueOperator(net.to(device), in_keys=[*spec.obs_keys, "action"])
+    state_key = "observation" if spec.obs == "multimodal" else "state"
+    return ValueOperator(CriticNet(spec).to(device), in_keys=[state_key, "action"])
 
 
 class _Chain(nn.Sequential):

@@ -5,7 +5,11 @@
 #   bash benchmarks/learned_rows.sh RECIPE EXPERIMENT SEED [COMPARE] [-- extra recipe overrides]
 #   bash benchmarks/learned_rows.sh distill distill_bearing_m4 0 checkpoint,random,greedy-local
 #   bash benchmarks/learned_rows.sh distill distill_bearing_m4 1          # the actor alone
+#   bash benchmarks/learned_rows.sh td3_multimodal default 0 checkpoint,random,greedy-local
 #
+# EXPERIMENT "default" trains the recipe as it is (no experiment config); its row is named after
+# the recipe (docs/data/learned/td3_multimodal_s0.json). The training's wall-clock seconds go to
+# the log's last line.
 # The run goes to runs/learned/EXPERIMENT_sSEED; the evaluation JSON (every row) and its log to
 # docs/data/learned/EXPERIMENT_sSEED.{json,log}. The recipe's own final evaluation is skipped
 # (eval.final_episodes=0): the CLI's is the same harness, and the planners run once per cell.
@@ -28,12 +32,19 @@ if [[ $# -gt 0 && $1 != -- ]]; then
     shift
 fi
 [[ ${1:-} == -- ]] && shift
+if [[ $exp == default ]]; then
+    experiment=() exp=$recipe
+else
+    experiment=("+experiment=$exp")
+fi
 run=runs/learned/${exp}_s${seed}
 out=docs/data/learned
 mkdir -p "$out"
 if [[ -z ${SKIP_TRAIN:-} ]]; then  # SKIP_TRAIN=1: only evaluate an existing run
-    python "recipes/$recipe.py" "+experiment=$exp" "seed=$seed" "run_dir=$run" \
+    start=$SECONDS
+    python "recipes/$recipe.py" "${experiment[@]}" "seed=$seed" "run_dir=$run" \
         eval.final_episodes=0 logger.progress_bar=false "$@"
+    trained=$((SECONDS - start))
 fi
 ckpt=$run/checkpoints/${CHECKPOINT:-last}.pt
 name=${exp}${CHECKPOINT:+_$CHECKPOINT}_s${seed}
@@ -48,4 +59,5 @@ PY
 python -m activeloc.evaluate --compare "$compare" --checkpoint "$ckpt" --sensor "$sensor" \
     --num-targets "${NUM_TARGETS:-$m}" --grid-size "$grid" --max-steps "$steps" --target-motion "$motion" $extra \
     --episodes 100 --seed 0 --threads 1 --json >"$out/$name.json" 2>"$out/$name.log"
+[[ -n ${trained:-} ]] && echo "training wall-clock: ${trained} s" >>"$out/$name.log"
 cat "$out/$name.log"

@@ -1,38 +1,25 @@
-"""Where a TD3 recipe's time goes: collector, transition selection + buffer, sampling, updates.
+"""Where a TD3 recipe's time goes: collection, buffer writes, sampling, updates, per batch.
 
-    python benchmarks/train_throughput.py                          # both recipes, 6 timed batches
-    python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl torchrl ours
+    python benchmarks/train_throughput.py                          # both recipes, eager vs compile
+    python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl eager
     python benchmarks/train_throughput.py --obs image model.image_size=48   # config overrides
-    python benchmarks/train_throughput.py --obs image --impl torchrl ours+shared \
-        --collector single multi_async                  # + collection on a second core
-    python benchmarks/train_throughput.py --obs multimodal --impl base ours --batches 8
-    python benchmarks/train_throughput.py --obs multimodal --impl ours ours@env.num_envs=32
+    python benchmarks/train_throughput.py --obs multimodal --impl eager eager@env.num_envs=16
 
-Builds the recipe's own pieces from ``recipes/config_<obs>.yaml`` (training env, noisy actor,
-single collector, replay buffer, TD3 loss and optimizers), fills the buffer with
-``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase by
-phase. ``--impl`` picks the update: ``base`` (``torchrl`` on the networks of the recipes as the
-learning issue found them: tanh heads; for the image also the bare belief image and a 128-d
-latent), ``torchrl`` (the base commit's ``TD3Loss`` update),
-``ours`` (:class:`activeloc.training.td3.TD3Update`, Adam as ``optim.fused`` says, the
-gradients as ``optim.backward`` says, the samples drawn as ``replay_buffer.sample_per_batch``
-says: the recipe's defaults), ``ours+autograd`` (``optim.backward=autograd`` and one draw
-per update, as every earlier run),
-``ours+compile`` (``optim.compile=true``), ``ours+shared`` (image:
-``model.shared_encoder=true``); ``IMPL@key=value,...`` adds overrides to one impl alone
-(``ours@env.num_envs=32``; ``ours@num_threads=2`` runs that impl's batches on 2 torch threads,
-every other impl on ``--threads``). ``--collector`` runs each impl with each ``collector.kind``:
-``single`` (the default: the env steps in this process, between the updates) or
-``multi_async`` (one worker process steps the env while this one updates, so on two cores
-the collection overlaps the updates; "collect" is then the wait for the worker's batch).
-Single-collector runs of several impls are interleaved: each is built and warmed, then their
-timed batches go in turn (A B A B ...) in this process, so their ratios compare the same
-moments of a shared machine (``--sequential``: one impl after another, as before). Worker
-collectors run one impl after another (a worker keeps stepping while the other impl is
-timed), so on a shared machine repeat those and compare the shares.
+Builds the recipe's own pieces from its config (``recipes/config_<obs>.yaml`` with the
+overrides: training env, noisy actor, single collector, replay buffer, TorchRL's TD3Loss and
+SoftUpdate, the optimizers and ``recipes/td3_image.py``'s ``make_update``), fills the buffer
+with ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase
+by phase. ``--impl`` picks the update's levers: ``eager`` (the default config) or ``compile``
+(``compile.compile=true``: ``torch.compile`` of the update function, compiled during the
+warm-up); ``IMPL@key=value,...`` adds config overrides to one impl alone
+(``eager@optim.batch_size=256``; ``eager@num_threads=2`` runs that impl's batches on 2 torch
+threads, the others on ``--threads``). Several impls are interleaved: each is built and
+warmed, then their timed batches go in turn (A B A B ...) in this process, so their ratios
+compare the same moments of the machine.
 
-Prints, per impl, frames/s and its ratio to the first impl, the mean milliseconds per batch of
-each phase and its share.
+Prints the load average at the start and the end, and per impl its frames/s, the ratio to the
+first impl and the mean milliseconds per batch of each phase with its share. Nothing is
+asserted: speed is a property of the machine; run it on an idle one (``uptime``).
 """
 
 from __future__ import annotations
@@ -45,34 +32,23 @@ import time
 from pathlib import Path
 
 import torch
-from omegaconf import OmegaConf
+from hydra import compose, initialize_config_dir
 
 from activeloc import training as T
-from activeloc.models import make_actor, make_critic
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from update_speed import CONFIGS, RECIPES, SEPARATE, SHARED  # noqa: E402
+RECIPES = Path(__file__).resolve().parent.parent / "recipes"
+sys.path.insert(0, str(RECIPES))
+from td3_image import make_update  # noqa: E402  (the recipe's own update)
 
+CONFIGS = {"multimodal": "config_multimodal", "image": "config_image"}
 PHASES = ("collect", "extend", "sample", "update", "other")
+IMPLS = {"eager": [], "compile": ["compile.compile=true"]}
 
 
-# ``base``: the recipes as the learning issue found them, TorchRL's update (``torchrl``) on the
-# networks of that time: tanh heads and, for the image, the bare belief image and a 128-d latent.
-BASE = {
-    "multimodal": ["model.activation=tanh"],
-    "image": [
-        "model.activation=tanh",
-        "model.vector=false",
-        "model.belief_stats=false",
-        "model.latent_dim=128",
-    ],
-}
-
-
-def make_update(impl, cfg, spec, loss, target_updater, optim):
-    if impl == "torchrl":
-        return T.td3.torchrl_update(loss, target_updater, optim)
-    return T.td3.TD3Update(cfg, spec, loss, optim)
+def load_cfg(obs: str, overrides=()):
+    """The recipe's composed config with ``overrides`` (Hydra's command-line syntax)."""
+    with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
+        return compose(CONFIGS[obs], overrides=list(overrides))
 
 
 def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
@@ -86,27 +62,8 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     # its batches (an interleaved run switches between impls); the others keep --threads.
     own_threads = any(kv.split("=", 1)[0] == "num_threads" for kv in extra)
     default_threads = torch.get_num_threads()
-    cfg = OmegaConf.load(RECIPES / CONFIGS[obs])
-    over = [*SEPARATE[obs], *overrides]
-    if impl == "base":
-        impl, over = "torchrl", [*over, *BASE[obs]]
-    over += [f"collector.kind={kind}"] + (["collector.num_workers=1"] if kind != "single" else [])
-    if impl == "torchrl":  # the base commit: one buffer draw per update
-        over += ["optim.fused=false", "optim.compile=false", "replay_buffer.sample_per_batch=false"]
-    elif impl == "ours+autograd":  # the update and sampling of every earlier run
-        over += [
-            "optim.compile=false",
-            "optim.backward=autograd",
-            "replay_buffer.sample_per_batch=false",
-        ]
-    elif impl == "ours+compile":
-        over += ["optim.compile=true", "optim.backward=autograd"]
-    elif impl == "ours+shared":
-        over += ["optim.compile=false", *SHARED]
-    else:
-        over += ["optim.compile=false"]
-    over += extra  # this impl's own overrides go last
-    cfg.merge_with(OmegaConf.from_dotlist(over))
+    over = [*overrides, f"collector.kind={kind}", *IMPLS[impl], *extra]
+    cfg = load_cfg(obs, over)
     T.validate_config(cfg, obs=obs, algorithm="td3")
     threads = int(cfg.num_threads) if own_threads and cfg.num_threads else default_threads
     torch.set_num_threads(threads)
@@ -114,12 +71,11 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     device = torch.device("cpu")
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
-    actor = make_actor(spec, device)
-    critic = make_critic(spec, device, actor=actor)
-    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
+    actor, encoder, policy, critic = T.td3.make_networks(spec, device)
+    loss, target_updater = T.td3.make_loss(cfg, spec, policy, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
-    optim = T.td3.make_optimizers(cfg, loss)
-    update = make_update(impl, cfg, spec, loss, target_updater, optim)
+    optim = T.td3.make_optimizers(cfg, loss, encoder)
+    update = make_update(cfg, loss, target_updater, optim, encoder, policy)
     fpb = cfg.collector.frames_per_batch
     cfg.collector.total_frames = fpb * 10_000  # more than any run asks for
     cfg.collector.init_random_frames = fpb * warmup
@@ -141,7 +97,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
             t_sample = t_update = 0.0
             losses = []
             if i >= warmup - 1:  # the last warm-up batch compiles / warms the update, untimed
-                samples = T.replay_samples(cfg, buffer, n_per_batch)
+                samples = T.replay_samples(buffer, n_per_batch)
                 while True:
                     a = time.perf_counter()
                     sample = next(samples, None)
@@ -209,9 +165,6 @@ def run_interleaved(obs: str, impls, overrides, n_batches: int, warmup: int) -> 
     return {impl: summary(t) for impl, t in timed.items()}
 
 
-IMPLS = ("base", "torchrl", "ours", "ours+autograd", "ours+compile", "ours+shared")
-
-
 def impl_name(text: str) -> str:
     """argparse type of ``--impl``: a known impl, optionally ``@key=value,...``."""
     name, at, extra = text.partition("@")
@@ -226,10 +179,10 @@ def main() -> None:
     ap.add_argument(
         "--impl",
         nargs="+",
-        default=["torchrl", "ours"],
+        default=["eager", "compile"],
         type=impl_name,
-        help=f"any of {IMPLS}, each optionally with its own config overrides after '@', "
-        "comma-separated: ours@env.num_envs=32 (ours@num_threads=2: that impl on 2 threads)",
+        help=f"any of {list(IMPLS)}, each optionally with its own config overrides after '@', "
+        "comma-separated: eager@env.num_envs=16 (eager@num_threads=2: that impl on 2 threads)",
     )
     ap.add_argument(
         "--collector",
@@ -251,9 +204,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     print(f"load {os.getloadavg()[0]:.2f}, {args.threads} thread(s), torch {torch.__version__}")
     for obs in args.obs:
-        # ours+shared needs an encoder to share: the image nets only
-        impls = [i for i in args.impl if not i.startswith("ours+shared") or obs == "image"]
-        results = {}
+        impls, results = args.impl, {}
         if "single" in args.collector and len(impls) > 1 and not args.sequential:
             torch.set_num_threads(args.threads)
             for impl, r in run_interleaved(
@@ -270,6 +221,7 @@ def main() -> None:
             torch.set_num_threads(args.threads)
             results[label] = run(obs, impl, args.overrides, args.batches, args.warmup, kind)
             report(obs, label, results[label], results)
+    print(f"load at the end {os.getloadavg()[0]:.2f}")
 
 
 def report(obs: str, label: str, r: dict, results: dict) -> None:

@@ -1,55 +1,7 @@
 # The paper's "TD3 multimodal" setting, for a GPU machine:
 #   python recipes/td3_multimodal.py --config-name config_multimodal_paper [key=value ...]
-# The full 200 x 200 grid and the authors' budget and TD3 settings (their code: 4000
-# episodes of 60 steps, one update per step, batch 100, lr 1e-4, gamma 0.99, exploration std 0.1,
-# policy noise 0.2, delay 2). Only the fields below differ from config_multimodal.yaml.
+# config_multimodal.yaml with paper.yaml's grid, budget and TD3 settings.
 defaults:
   - config_multimodal
+  - paper
   - _self_
-
-num_threads: null  # torch's default thread count
-
-env:
-  grid_size: 200  # paper
-  reward: error  # the authors' code (the CPU default is info_gain)
-  num_envs: 32  # batched on the GPU
-  compile: false  # true: torch.compile the belief kernels (CPU steps 1.5-2.5x faster at G = 200; compiling takes 10-60 s at start)
-
-model:  # the paper's actor and observation (the CPU default: atan2 heading, belief statistics, time feature)
-  heading: tanh
-  heading_scale: 1.0  # pi tanh(u)
-  activation: relu  # the authors' actor and critics (ReLU hidden layers; the CPU default: tanh)
-  belief_stats: false
-  time_feature: false
-
-collector:
-  total_frames: 250_000  # ~5000 episodes of 50 steps (the authors trained 4000 x 60)
-  frames_per_batch: 320  # num_envs x 10 steps: 320 x 2 x m x 200^2 float beliefs held per batch
-  init_random_frames: 10_000
-
-replay_buffer:
-  size: 1_000_000  # ~100 bytes per transition
-
-optim:
-  batch_size: 100  # authors
-  utd_ratio: 1.0  # authors: one update per env step
-  learning_starts: 5_000
-  lr_actor: 1.0e-4  # authors
-  lr_critic: 1.0e-4  # authors
-  gamma: 0.99  # authors
-  policy_noise: 0.2  # authors (radians)
-  noise_clip: 0.5  # TD3 default (radians)
-
-exploration:
-  std: 0.1  # authors (radians), constant
-  final_scale: 1.0
-  annealing_frames: 1
-
-eval:
-  every_frames: 25_000
-  episodes: 100
-
-checkpoint:
-  every_frames: 25_000
-  keep_best: false  # true: also write <run>/checkpoints/best.pt at every periodic evaluation
-                   # that is the best so far (its episodes are not the final evaluation's)

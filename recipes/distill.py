@@ -1,7 +1,7 @@
 """Planner-guided learning: DAgger with a planner as the expert, on either observation.
 
     python recipes/distill.py                                       # multimodal, CPU default
-    python recipes/distill.py model.obs=image                       # the belief-image actor
+    python recipes/distill.py model=image                           # the belief-image actor
     python recipes/distill.py dagger.expert=lookahead env.sensor=range
     python recipes/distill.py resume=runs/distill_multimodal-.../checkpoints/last.pt
     python -m activeloc.evaluate --policy checkpoint --num-targets 2 --grid-size 64 \\
@@ -38,7 +38,6 @@ ALGO = "distill"
 def train(cfg) -> dict:
     # ---- config, run folder, logger; the observation is the config's (or the resumed run's)
     obs = D.recipe_obs(cfg)
-    cfg = D.for_obs(cfg, obs)  # the image actor: no belief_stats (a multimodal field)
     cfg, resumed, device, run_dir, logger = T.start_run(cfg, f"distill_{obs}", obs, ALGO)
 
     # ---- env, actor, expert, loss, optimizer, aggregated dataset

@@ -1,5 +1,6 @@
 """Every shipped experiment config (recipes/experiment/*.yaml) composes with its recipe's config
-and passes the recipe's validation, so the commands of docs/reproduce.md start."""
+and passes the recipe's validation, so the commands of docs/reproduce.md start; none pins how
+the code runs (an implementation switch), only the problem, the model and the algorithm."""
 
 from __future__ import annotations
 
@@ -15,8 +16,20 @@ RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 EXPERIMENTS = sorted(p.stem for p in (RECIPES / "experiment").glob("*.yaml"))
 
 
+# Keys that say how the code runs, not what is learned: an experiment never sets them.
+IMPLEMENTATION_KEYS = ("compile", "num_threads", "device", "logger", "run_dir", "overwrite")
+
+
 def test_there_are_experiments():
-    assert "distill_bearing_m2" in EXPERIMENTS and "td3_keep_best" in EXPERIMENTS
+    assert "distill_bearing_m2" in EXPERIMENTS and "td3_cell_range_m8" in EXPERIMENTS
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_experiment_pins_no_implementation_switch(name):
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(RECIPES / "experiment" / f"{name}.yaml")
+    assert not set(cfg) & set(IMPLEMENTATION_KEYS), name
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
@@ -33,9 +46,7 @@ def test_experiment_composes_and_validates(name, tmp_path):
         (tmp_path / "last.pt").write_bytes(b"")
         cfg.init_from = str(tmp_path / "last.pt")
     if config_name == "config_distill":
-        obs = D.recipe_obs(cfg)
-        cfg = D.for_obs(cfg, obs)
-        T.validate_config(cfg, obs, "distill")
+        T.validate_config(cfg, D.recipe_obs(cfg), "distill")
     else:
         T.validate_config(cfg, cfg.model.obs)
     spec = T.make_model_spec(cfg)  # the model fields agree with each other and the env

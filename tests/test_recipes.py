@@ -17,7 +17,6 @@ from activeloc import checkpoint as C
 from activeloc import training as T
 from activeloc.checkpoint import load_checkpoint
 from activeloc.evaluate import evaluate
-from activeloc.models import make_actor, make_critic
 from activeloc.training.evaluation import TRAIN_EVAL_SEED_OFFSET, eval_config
 from activeloc.transforms import make_env
 
@@ -93,13 +92,8 @@ def run(args, cwd, env_extra=None):
             "config_image",
             [*IMAGE, *IMAGE_ONLY, "model.robot_channel=true", "model.estimates=true"],
         ),
-        # an encoder per network (the default shares one), with the vector beside the image:
-        # its update, checkpoint and the CLI
-        (
-            "td3_image.py",
-            "config_image",
-            [*IMAGE, "model.shared_encoder=false", "optim.backward=autograd", "model.vector=true"],
-        ),
+        # 3-step returns through TorchRL's MultiStepTransform and the loss's TD(0) estimator
+        ("td3_image.py", "config_image", [*IMAGE, "replay_buffer.n_steps=3"]),
         ("td3_multimodal.py", "config_multimodal", []),
     ],
 )
@@ -156,12 +150,12 @@ def restore_into_fresh_objects(state):
     cfg = C.resume_config(config("config_multimodal", [f"resume={state}"]))[0]
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
-    actor = make_actor(spec)
-    critic = make_critic(spec, actor=actor)  # the actor's encoder with model.shared_encoder
-    loss, _ = T.td3.make_loss(cfg, spec, actor, critic)
+    actor, encoder, policy, critic = T.td3.make_networks(spec)
+    loss, _ = T.td3.make_loss(cfg, spec, policy, critic)
     exploration = T.td3.make_exploration(cfg, spec, actor)
-    optim = T.td3.make_optimizers(cfg, loss)
-    progress = C.restore_training_state(load_checkpoint(state), loss, optim, env, exploration)
+    optim = T.td3.make_optimizers(cfg, loss, encoder)
+    saved = load_checkpoint(state)
+    progress = C.restore_training_state(saved, loss, optim, env, exploration, actor=actor)
     return progress, loss, optim["critic"], exploration, env, actor
 
 
@@ -217,49 +211,6 @@ def test_keep_best_writes_the_best_periodic_evaluation_and_scores_it(tmp_path):
     assert json.loads((tmp_path / "results.json").read_text())["td3"]["final_error_mean"] > 0
 
 
-def test_actor_average_is_an_exponential_moving_average_of_the_live_weights():
-    spec = T.make_model_spec(config("config_multimodal"))
-    actor = make_actor(spec, "cpu")
-    average = T.td3.ActorAverage(actor, decay=0.75)
-    start = {k: v.clone() for k, v in average.module.state_dict().items()}
-    assert all(torch.equal(start[k], v) for k, v in actor.state_dict().items())
-    with torch.no_grad():
-        for p in actor.parameters():
-            p.add_(1.0)
-    average.step()
-    for key, value in average.module.state_dict().items():  # 0.75 old + 0.25 new
-        torch.testing.assert_close(value, start[key] + 0.25, msg=key)
-    assert not any(p.requires_grad for p in average.module.parameters())
-    assert T.td3.make_actor_average(config("config_multimodal"), actor, None) is None  # 0: off
-
-
-@pytest.mark.slow
-def test_actor_ema_evaluates_and_saves_the_average_and_resume_reads_it_back(tmp_path):
-    train = recipe("td3_multimodal").train
-    cfg = config("config_multimodal", [f"run_dir={tmp_path}", "optim.actor_ema=0.9"])
-    train(cfg)
-    ckpt = tmp_path / "checkpoints" / "last.pt"
-    saved = load_checkpoint(ckpt)
-    live = "actor_network_params."
-    live = {k[len(live) :]: v for k, v in saved["loss"].items() if k.startswith(live)}
-    assert saved["actor"].keys() == live.keys()
-    # the checkpoint's actor is the average, not the live actor (which the loss state keeps)
-    assert any(not torch.equal(v, live[k]) for k, v in saved["actor"].items())
-    # the last periodic evaluation scored the average, and --policy checkpoint loads it
-    frames, error = saved["history"]["eval/final_error_mean"][-1]
-    assert frames == saved["progress"]["frames"]
-    seed = cfg.eval.seed + TRAIN_EVAL_SEED_OFFSET
-    again = evaluate(eval_config(cfg, cfg.eval.episodes, seed, "cpu", "checkpoint", str(ckpt)))
-    assert again["final_error_mean"] == pytest.approx(error, rel=1e-5)
-    # a resumed run's average starts from the saved one, its live actor from the loss state
-    progress, loss, _, _, _, actor = restore_into_fresh_objects(ckpt)
-    average = T.td3.make_actor_average(cfg, actor, saved)
-    for key, value in average.module.state_dict().items():
-        torch.testing.assert_close(value, saved["actor"][key], msg=key)
-    for key, value in actor.state_dict().items():
-        torch.testing.assert_close(value, live[key], msg=key)
-
-
 def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
     bad = tmp_path / "last.pt"
     bad.write_bytes(b"not a checkpoint")
@@ -285,8 +236,7 @@ def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
         ("model.obs=multimodal", "model.obs must be 'image' for this recipe"),
         ("checkpoint.keep_best=1", "checkpoint.keep_best must be true or false, got 1"),
-        ("optim.actor_ema=1.0", "optim.actor_ema must be a finite number >= 0 and < 1, got 1.0"),
-        ("optim.actor_ema=-0.5", "optim.actor_ema must be a finite number >= 0"),
+        ("compile.mode=fastest", "compile.mode must be null, default, reduce-overhead"),
     ],
 )
 def test_config_rejects_bad_values_with_the_field_name(override, message):

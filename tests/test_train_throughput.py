@@ -16,8 +16,10 @@ TOY = [
 
 def test_interleaved_runs_report_every_impl_and_phase():
     tt = benchmark("train_throughput")
-    out = tt.run_interleaved("multimodal", ["base", "ours"], TOY, n_batches=2, warmup=2)
-    assert list(out) == ["base", "ours"]
+    out = tt.run_interleaved(
+        "multimodal", ["eager", "eager@optim.batch_size=4"], TOY, n_batches=2, warmup=2
+    )
+    assert list(out) == ["eager", "eager@optim.batch_size=4"]
     for r in out.values():
         assert set(r["ms"]) == set(tt.PHASES) and r["fps"] > 0
         assert r["updates_per_batch"] == 10  # utd 0.5 of 20 frames
@@ -31,10 +33,10 @@ def test_an_impls_own_num_threads_applies_to_its_batches_alone():
     torch.set_num_threads(1)
     try:
         out = tt.run_interleaved(
-            "multimodal", ["ours@num_threads=2", "ours"], TOY, n_batches=2, warmup=1
+            "multimodal", ["eager@num_threads=2", "eager"], TOY, n_batches=2, warmup=1
         )
-        assert out["ours@num_threads=2"]["threads"] == 2
-        assert out["ours"]["threads"] == 1  # the caller's count, though built after the other
+        assert out["eager@num_threads=2"]["threads"] == 2
+        assert out["eager"]["threads"] == 1  # the caller's count, though built after the other
         assert torch.get_num_threads() == 1  # given back after the run
     finally:
         torch.set_num_threads(before)

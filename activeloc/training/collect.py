@@ -26,8 +26,6 @@ from activeloc.models import ModelSpec
 from activeloc.training.config import (
     env_kwargs,
     make_model_spec,
-    ray_settings,
-    replay_settings,
 )
 from activeloc.transforms import make_env
 
@@ -98,7 +96,7 @@ def make_collector(cfg: DictConfig, env, policy, frames_done: int = 0):
         # Nothing recurrent in the policy: the env needs no InitTracker / primers.
         auto_register_policy_transforms=False,
     )
-    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    kind = cfg.collector.kind
     if kind == "single":
         return Collector(env, policy, device=env.device, **kw)
     config = OmegaConf.to_container(cfg, resolve=True)
@@ -127,17 +125,17 @@ def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
     """``RayCollector`` over ``collector.num_workers`` actors; see :func:`make_collector`."""
     from torchrl.collectors.distributed import RayCollector
 
-    c, ray = cfg.collector, ray_settings(cfg)
-    worker_device = str(device) if ray["gpus_per_worker"] > 0 else "cpu"
+    c = cfg.collector
+    worker_device = str(device) if c.gpus_per_worker > 0 else "cpu"
     factories = [
         functools.partial(_worker_env, config, cfg.seed + i, worker_device)
         for i in range(c.num_workers)
     ]
-    if ray["ray_address"] is None:  # a fresh local cluster, sized so that every actor fits
-        cpus = max(os.cpu_count() or 1, math.ceil(c.num_workers * ray["cpus_per_worker"]))
+    if c.ray_address is None:  # a fresh local cluster, sized so that every actor fits
+        cpus = max(os.cpu_count() or 1, math.ceil(c.num_workers * c.cpus_per_worker))
         init = {"address": "local", "num_cpus": cpus, "include_dashboard": False}
     else:
-        init = {"address": ray["ray_address"]}
+        init = {"address": c.ray_address}
     collector = RayCollector(
         factories,
         policy,
@@ -145,7 +143,7 @@ def _ray_collector(cfg: DictConfig, config: dict, device, policy, kw: dict):
         # The single collector's keyword, for the collector inside each actor.
         collector_kwargs={"auto_register_policy_transforms": kw["auto_register_policy_transforms"]},
         ray_init_config={**init, "ignore_reinit_error": True, "log_to_driver": False},
-        remote_configs={"num_cpus": ray["cpus_per_worker"], "num_gpus": ray["gpus_per_worker"]},
+        remote_configs={"num_cpus": c.cpus_per_worker, "num_gpus": c.gpus_per_worker},
         sync=True,  # one batch = every actor's frames, all from the same weights
         update_after_each_batch=True,
         device=worker_device,
@@ -223,33 +221,30 @@ def make_replay_buffer(cfg: DictConfig, device) -> TensorDictReplayBuffer:
     apply to their critic loss by themselves, and :func:`update_priorities` writes the sampled
     TD errors back after each update.
     """
-    rb = replay_settings(cfg)
+    rb = cfg.replay_buffer
     kw = dict(
         storage=LazyTensorStorage(cfg.replay_buffer.size, device=device),
         batch_size=cfg.optim.batch_size,
-        transform=Transitions(rb["n_steps"], cfg.optim.gamma),
+        transform=Transitions(rb.n_steps, cfg.optim.gamma),
     )
-    if rb["prioritized"]:
+    if rb.prioritized:
         return TensorDictPrioritizedReplayBuffer(
-            alpha=rb["alpha"], beta=rb["beta"], priority_key="td_error", **kw
+            alpha=rb.alpha, beta=rb.beta, priority_key="td_error", **kw
         )
     return TensorDictReplayBuffer(**kw)
 
 
-def replay_samples(cfg: DictConfig, buffer, num_updates: int):
+def replay_samples(buffer, num_updates: int):
     """The ``num_updates`` samples of one collected batch's updates, one at a time.
 
-    ``replay_buffer.sample_per_batch: true`` (uniform replay only) draws them all in one
-    ``sample`` of ``num_updates x batch_size`` transitions and yields its consecutive slices:
-    TorchRL's uniform sampler draws indices with replacement and nothing is written between
-    the updates, so the slices are distributed as ``num_updates`` separate draws, for one
-    index draw and one gather instead of ``num_updates`` (0.5-1.2 ms each for a multimodal
-    sample of 128 on a CPU, more than a tenth of an update). A prioritized buffer always draws
-    each sample after the previous update's priorities are written; ``false`` draws each
-    sample alone too (every run before td3_analytic_multimodal).
+    A uniform buffer draws them all in one ``sample`` of ``num_updates x batch_size``
+    transitions and yields its consecutive slices: TorchRL's uniform sampler draws indices with
+    replacement and nothing is written between the updates, so the slices are distributed as
+    ``num_updates`` separate draws, for one index draw and one gather instead of
+    ``num_updates``. A prioritized buffer draws each sample after the previous update's
+    priorities are written.
     """
-    per_batch = replay_settings(cfg)["sample_per_batch"]
-    if not per_batch or isinstance(buffer, TensorDictPrioritizedReplayBuffer):
+    if isinstance(buffer, TensorDictPrioritizedReplayBuffer):
         for _ in range(num_updates):
             yield buffer.sample()
         return

@@ -24,8 +24,6 @@ __all__ = [
     "env_kwargs",
     "problem_kwargs",
     "make_model_spec",
-    "ray_settings",
-    "replay_settings",
 ]
 
 LOGGER_BACKENDS = ("wandb", "csv", "tensorboard", "mlflow")
@@ -37,17 +35,6 @@ LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
 COLLECTOR_KINDS = ("single", "multi_sync", "multi_async", "ray")
 # Kinds whose batches come from weights up to one batch older than the learner's: off-policy only.
 ASYNC_KINDS = ("multi_async",)
-# collector.kind=ray fields that older configs lack: their defaults (see collect.make_collector).
-RAY_DEFAULTS = {"ray_address": None, "cpus_per_worker": 1, "gpus_per_worker": 0}
-# replay_buffer fields that older configs lack: their defaults (see collect.make_replay_buffer).
-# sample_per_batch absent (a config or checkpoint from before the option): one draw per update
-REPLAY_DEFAULTS = {
-    "n_steps": 1,
-    "prioritized": False,
-    "alpha": 0.6,
-    "beta": 0.4,
-    "sample_per_batch": False,
-}
 
 
 class ConfigError(ValueError):
@@ -127,11 +114,8 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
         spec = make_model_spec(cfg)
     except (TypeError, ValueError) as err:
         raise ConfigError(str(err)) from err
-    if spec.shared_encoder and algorithm != "td3":
-        raise ConfigError(
-            f"model.shared_encoder must be false for {algorithm} (it shares the image encoder "
-            "between TD3's actor and twin critics; only the TD3 recipes have that update)"
-        )
+    if spec.obs == "image" and algorithm == "sac":
+        raise ConfigError("model.obs must be 'multimodal' for sac (its critic reads the vector)")
     n_envs = check(cfg, "env.num_envs", int, 1)
     fpb = check(cfg, "collector.frames_per_batch", int, n_envs)
     if fpb % n_envs:
@@ -170,8 +154,7 @@ def _validate_logger(cfg) -> None:
                 f" pip install -e '.[{name}]' or pip install {OPTIONAL_BACKENDS[name]}"
             )
     check(cfg, "logger.wandb_mode", choices=WANDB_MODES)
-    # Older configs have no mlflow_tracking_uri: they mean the run folder's local store.
-    uri = OmegaConf.select(cfg, "logger.mlflow_tracking_uri", default=None)
+    uri = cfg.logger.mlflow_tracking_uri
     if uri is not None and (not isinstance(uri, str) or not uri.strip()):
         raise ConfigError(
             "logger.mlflow_tracking_uri must be null (a file store in <run_dir>/mlruns) or a"
@@ -180,8 +163,7 @@ def _validate_logger(cfg) -> None:
 
 
 def _validate_collector(cfg, fpb: int, n_envs: int, algorithm: str = "td3") -> None:
-    # Older configs have no collector.kind: they mean the single in-process collector.
-    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    kind = cfg.collector.kind
     if kind not in COLLECTOR_KINDS:
         raise ConfigError(f"collector.kind must be one of {list(COLLECTOR_KINDS)}, got {kind!r}")
     if kind == "single":
@@ -203,14 +185,14 @@ def _validate_collector(cfg, fpb: int, n_envs: int, algorithm: str = "td3") -> N
         )
     if kind != "ray":
         return
-    address = ray_settings(cfg)["ray_address"]
+    address = cfg.collector.ray_address
     if address is not None and (not isinstance(address, str) or not address.strip()):
         raise ConfigError(
             "collector.ray_address must be null (start a local Ray cluster), 'auto' (the cluster "
             f"this node belongs to) or an address such as ray://head:10001, got {address!r}"
         )
     for key, low_open in (("cpus_per_worker", True), ("gpus_per_worker", False)):
-        check(cfg, f"collector.{key}", float, 0, low_open=low_open, default=RAY_DEFAULTS[key])
+        check(cfg, f"collector.{key}", float, 0, low_open=low_open)
     if importlib.util.find_spec("ray") is None:
         raise ConfigError(
             "collector.kind=ray needs the ray package: pip install -e '.[ray]' or pip install ray"
@@ -224,31 +206,16 @@ def validate_off_policy(cfg) -> None:
     if size < batch:
         raise ConfigError(f"replay_buffer.size ({size}) must be >= optim.batch_size ({batch})")
     check(cfg, "optim.learning_starts", int, 0)
-    check(cfg, "replay_buffer.n_steps", int, 1, default=REPLAY_DEFAULTS["n_steps"])
-    check_bool(cfg, "replay_buffer.sample_per_batch", REPLAY_DEFAULTS["sample_per_batch"])
+    check(cfg, "replay_buffer.n_steps", int, 1)
     if check_bool(cfg, "replay_buffer.prioritized"):
-        check(cfg, "replay_buffer.alpha", float, 0, default=REPLAY_DEFAULTS["alpha"])
-        check(cfg, "replay_buffer.beta", float, 0, 1, default=REPLAY_DEFAULTS["beta"])
+        check(cfg, "replay_buffer.alpha", float, 0)
+        check(cfg, "replay_buffer.beta", float, 0, 1)
     for key in ("optim.lr_actor", "optim.lr_critic", "optim.utd_ratio"):
         check(cfg, key, float, 0, low_open=True)
     check(cfg, "optim.gamma", float, 0, 1, low_open=True)
     check(cfg, "optim.weight_decay", float, 0)
     check(cfg, "optim.target_update_polyak", float, 0, 1)
     check(cfg, "optim.loss_function", choices=LOSS_FUNCTIONS)
-
-
-def ray_settings(cfg) -> dict:
-    """``collector.ray_address`` / ``cpus_per_worker`` / ``gpus_per_worker``, defaults filled."""
-    return {k: OmegaConf.select(cfg, f"collector.{k}", default=v) for k, v in RAY_DEFAULTS.items()}
-
-
-def replay_settings(cfg) -> dict:
-    """``replay_buffer.n_steps`` / ``prioritized`` / ``alpha`` / ``beta`` /
-    ``sample_per_batch``, defaults filled."""
-    return {
-        k: OmegaConf.select(cfg, f"replay_buffer.{k}", default=v)
-        for k, v in REPLAY_DEFAULTS.items()
-    }
 
 
 def env_kwargs(cfg: DictConfig) -> dict:
@@ -270,7 +237,7 @@ def problem_kwargs(cfg: DictConfig) -> dict:
 
 
 def make_model_spec(cfg: DictConfig) -> ModelSpec:
-    """The networks' spec: ``cfg.model`` (unset fields: ModelSpec defaults) plus env facts."""
+    """The networks' spec: ``cfg.model`` plus the env's facts (area, sensor, m, horizon)."""
     m = OmegaConf.to_container(cfg.model, resolve=True)
     p = EnvParams(**problem_kwargs(cfg))
     return ModelSpec(

@@ -21,7 +21,7 @@ from __future__ import annotations
 import time
 
 import torch
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torch import nn
@@ -36,7 +36,6 @@ __all__ = [
     "LEARNER_KEY",
     "validate",
     "recipe_obs",
-    "for_obs",
     "heading_loss",
     "heading_error",
     "HeadingLoss",
@@ -62,7 +61,7 @@ def validate(cfg: DictConfig) -> None:
     expert = OmegaConf.select(cfg, "dagger.expert")
     if expert not in PLANNERS:
         raise ConfigError(f"dagger.expert must be one of {sorted(PLANNERS)}, got {expert!r}")
-    kwargs = OmegaConf.select(cfg, "dagger.expert_kwargs", default={})
+    kwargs = cfg.dagger.expert_kwargs
     if not isinstance(kwargs, (dict, DictConfig)):
         raise ConfigError(f"dagger.expert_kwargs must be a mapping, got {kwargs!r}")
     make_expert(cfg, EnvParams(**problem_kwargs(cfg)))  # bad keywords fail before the run starts
@@ -74,7 +73,7 @@ def validate(cfg: DictConfig) -> None:
             f"expert's own rollout, and random steps would carry no expert label), got "
             f"{random_frames}"
         )
-    kind = OmegaConf.select(cfg, "collector.kind", default="single")
+    kind = cfg.collector.kind
     if kind != "single":
         raise ConfigError(
             "collector.kind must be 'single' for distillation (the mixture probability is set "
@@ -101,44 +100,6 @@ def recipe_obs(cfg: DictConfig) -> str:
     return obs
 
 
-# Model fields of one observation only, which a model spec of the other refuses when set:
-# field -> (its observation, the value the other observation needs).
-_OBS_ONLY = {
-    "belief_stats": ("multimodal", False),
-    "actor_net": ("multimodal", "mlp"),
-    "robot_channel": ("image", False),
-    "shared_encoder": ("image", False),
-    "frozen_encoder": ("image", False),
-    "estimates": ("image", False),
-    "vector": ("image", False),
-}
-
-
-def for_obs(cfg: DictConfig, obs: str) -> DictConfig:
-    """The config with the other observation's own model fields switched off.
-
-    One distill config serves both observations, and its model fields of the other observation
-    are ignored; ``actor_net`` (multimodal: the target-sum actor splits the vector),
-    ``robot_channel``, ``shared_encoder``, ``frozen_encoder``, ``estimates`` and ``vector``
-    (image) are fields a model spec of the other observation refuses, and ``belief_stats``
-    (the distill config's ``true`` is meant for the vector; the distilled image actor stays
-    free of m) is the image's own option.
-    They are reset here (to false, or ``"mlp"``), in a copy, and the run's saved config says
-    so. A resumed run keeps its own config.
-    """
-    other = {k: off for k, (kind, off) in _OBS_ONLY.items() if kind != obs}
-    if cfg.resume or all(OmegaConf.select(cfg, f"model.{k}", default=off) == off
-                         for k, off in other.items()):  # fmt: skip
-        return cfg
-    cfg = cfg.copy()
-    with open_dict(cfg):
-        for key, off in other.items():
-            if key in cfg.model:
-                cfg.model[key] = off
-    return cfg
-
-
-# ------------------------------------------------------------------------ the periodic loss
 def heading_loss(heading: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """``1 - cos(heading - target)``, elementwise: 0 at the target and at ``target + 2 pi k``.
 

@@ -473,7 +473,7 @@ class Bookkeeper:
 
     def _record(self, error: float, frames: int) -> bool:
         """Whether ``error`` is the best periodic evaluation so far (and a best.pt is due)."""
-        if not self.cfg.checkpoint.get("keep_best", False):
+        if not self.cfg.checkpoint.keep_best:
             return False
         if error >= self.progress.get("best_eval_error", math.inf):
             return False
@@ -499,7 +499,7 @@ def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, la
 
     plot_history(logger.history, run_dir / "plots" / "training_curves.png")
     best = ckpt_path.with_name("best.pt")
-    if cfg.checkpoint.get("keep_best", False) and best.exists():
+    if cfg.checkpoint.keep_best and best.exists():
         print(
             f"keep_best: {best} (periodic evaluation {progress['best_eval_error']:.3f} at "
             f"{progress['best_eval_frames']} frames)"

@@ -14,4 +14,4 @@ env:
 dagger:
   expert: greedy-local
 model:
-  activation: tanh  # the heads these runs were trained with (the default is now relu)
+  activation: tanh  # this row's actors have tanh heads

@@ -1,8 +1,6 @@
 # @package _global_
 # Learned row of Table II (Brownian targets, per-step variance 0.1), bearing m = 2: DAgger on
-# fisher-estimate (the paper's Fisher-determinant rule at the current estimates; on these
-# episodes below Lookahead at m = 2 and 4, level at m = 8, and its labels cost ~0.1-0.3 ms per
-# env-step) with the target-sum actor (model.actor_net=target_sum), belief statistics and time
+# fisher-estimate (the paper's Fisher-determinant rule at the current estimates) with the target-sum actor (model.actor_net=target_sum), belief statistics and time
 # feature, 64 x 64, 16k frames.
 #   python recipes/distill.py +experiment=distill_fisher_brownian_bearing_m2 seed=0
 #   python -m activeloc.evaluate --compare checkpoint --checkpoint <run>/checkpoints/last.pt \
@@ -15,7 +13,7 @@ env:
   grid_size: 64
   target_motion: brownian
 model:
-  activation: tanh  # the heads these runs were trained with (the default is now relu)
+  activation: tanh  # this row's actors have tanh heads
   actor_net: target_sum
 dagger:
   expert: fisher-estimate

@@ -11,9 +11,12 @@ env:
   num_targets: 2
   grid_size: 64
   target_motion: static
-model:
-  activation: tanh  # the heads these runs were trained with (the default is now relu)
-  obs: image
+defaults:
+  - override /model: image
+model:  # the distilled image actor of this row: the paper's 128-d latent, no vector
+  activation: tanh  # this row's actors have tanh heads
+  latent_dim: 128
+  vector: false
   belief_stats: false  # the image already is the whole belief
 dagger:
   expert: greedy-local

@@ -12,7 +12,7 @@ env:
   grid_size: 64
   target_motion: static
 model:
-  activation: tanh  # the heads these runs were trained with (the default is now relu)
+  activation: tanh  # this row's actors have tanh heads
   actor_net: target_sum
 dagger:
   expert: greedy-local

@@ -1,7 +1,7 @@
 # @package _global_
-# Pure TD3 (no expert) on moving range targets (Brownian, m = 8): the default recipe as it is (32
-# envs, the written-out update, ReLU heads), only the cell changed; the TD3 multimodal row of a
-# cell that no earlier TD3 run covered.
+# Pure TD3 (no expert), td3_multimodal.py's default with only the cell changed (brownian range m8).
+# The row on the results page was trained at commit b353fa6 (the same TD3 through a hand-written
+# update); this config trains it through TorchRL's TD3Loss.
 #   bash benchmarks/learned_rows.sh td3_multimodal td3_cell_brownian_range_m8 0 checkpoint,random,greedy-local
 env:
   sensor: range

@@ -1,8 +1,7 @@
 # @package _global_
-# Pure TD3 (no expert), the image recipe, on moving bearing targets (Brownian, m = 8):
-# recipes/td3_image.py's default as it is (the belief image beside the vector, one shared encoder,
-# 72k frames), only the cell changed; the TD3 image row of a cell that no earlier image run
-# covered.
+# Pure TD3 (no expert), td3_image.py's default with only the cell changed (brownian bearing m8).
+# The row on the results page was trained at commit b353fa6 (the same TD3 through a hand-written
+# update); this config trains it through TorchRL's TD3Loss.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_cell_brownian_bearing_m8 0 checkpoint,random,greedy-local
 env:
   sensor: bearing
