@@ -17,12 +17,23 @@ from activeloc import belief as B
 from activeloc import training as T
 from activeloc.checkpoint import DeployedActor
 from activeloc.env import ActiveLocalizationEnv
-from activeloc.models import ModelSpec, make_actor, make_critic, make_value
+from activeloc.models import ModelSpec, StateEncoder, make_actor, make_critic, make_value
 from activeloc.rewards import InformationGainReward, RewardInputs
 from activeloc.transforms import BELIEF_STATS, MultimodalObservation, make_env
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 TINY = dict(num_targets=2, grid_size=16, max_steps=5)
+# The image networks' paper state (the position, no vector, no extras), which a test extends
+# with the one feature it is about.
+PAPER_IMAGE = dict(vector=False, belief_stats=False, time_feature=False)
+
+
+def with_state(spec: ModelSpec, actor, td: TensorDict) -> TensorDict:
+    """``td`` with the image critic's input ``state``: :class:`StateEncoder` on the actor's
+    encoder (the next observations are the same ones)."""
+    td = td.clone()
+    td["next"] = td.select(*spec.obs_keys).clone()
+    return StateEncoder(actor, spec)(td)
 
 
 def _numpy_stats(log_belief: np.ndarray, area: float):
@@ -140,7 +151,8 @@ def test_image_time_feature_spec_values_and_key():
     td = env.rollout(6, break_when_any_done=False)
     assert td["time_left"][0, :, 0].tolist() == pytest.approx([1.0, 0.8, 0.6, 0.4, 0.2, 1.0])
     assert td["next", "time_left"][0, :, 0].tolist()[:5] == pytest.approx([0.8, 0.6, 0.4, 0.2, 0])
-    assert ModelSpec(obs="image", image_size=8, time_feature=True).obs_keys == [
+    spec = ModelSpec(obs="image", image_size=8, **{**PAPER_IMAGE, "time_feature": True})
+    assert spec.obs_keys == [
         "belief_image",
         "robot_position",
         "time_left",
@@ -163,9 +175,11 @@ def test_image_belief_stats_are_the_vectors_statistics_beside_the_image():
         np.testing.assert_allclose(per[b, t, j].numpy(), want, rtol=1e-4, atol=1e-5)
     vec = MultimodalObservation(belief_stats=True)(td["next"].clone())["observation"]
     torch.testing.assert_close(td["next", "belief_stats"], vec[..., 2 + 4 * m :])  # same block
-    spec = ModelSpec(obs="image", image_size=8, num_targets=m, belief_stats=True)
+    spec = ModelSpec(
+        obs="image", image_size=8, num_targets=m, **{**PAPER_IMAGE, "belief_stats": True}
+    )
     assert spec.obs_keys == ["belief_image", "robot_position", "belief_stats"]
-    assert not spec.any_num_targets and ModelSpec(obs="image").any_num_targets
+    assert not spec.any_num_targets and ModelSpec(obs="image", **PAPER_IMAGE).any_num_targets
     torch.manual_seed(0)
     actor = make_actor(spec)
     obs = td["next"].select(*spec.obs_keys).clone()
@@ -180,7 +194,13 @@ def test_image_estimates_sit_beside_the_position_and_reach_both_networks():
     m = TINY["num_targets"]
     env = make_env("image", image_size=8, time_feature=True, **dict(TINY, batch_size=(2,), seed=0))
     td = env.rollout(3, break_when_any_done=False)["next"]
-    spec = ModelSpec(obs="image", image_size=8, num_targets=m, time_feature=True, estimates=True)
+    spec = ModelSpec(
+        obs="image",
+        image_size=8,
+        num_targets=m,
+        **{**PAPER_IMAGE, "time_feature": True},
+        estimates=True,
+    )
     assert spec.obs_keys == ["belief_image", "robot_position", "time_left", "target_estimate"]
     assert not spec.any_num_targets
     torch.manual_seed(0)
@@ -191,12 +211,12 @@ def test_image_estimates_sit_beside_the_position_and_reach_both_networks():
     est = state[..., 3 : 3 + 2 * m]  # after the position and the time, before the latent
     torch.testing.assert_close(est, obs["target_estimate"].flatten(-2) / 20.0)
     a1 = actor(obs.clone())["action"]
-    q1 = critic(actor(obs.clone()))["state_action_value"]
+    q1 = critic(with_state(spec, actor, actor(obs.clone())))["state_action_value"]
     moved = obs.clone()
     moved["target_estimate"] = 20.0 - moved["target_estimate"]
     assert not torch.allclose(actor(moved.clone())["action"], a1)  # the estimates reach the head
-    moved["action"] = a1
-    assert not torch.allclose(critic(moved)["state_action_value"], q1)
+    moved["action"] = a1  # and the critic, through the shared encoder's state
+    assert not torch.allclose(critic(with_state(spec, actor, moved))["state_action_value"], q1)
     with pytest.raises(ValueError, match="model.estimates must be false for obs='multimodal'"):
         ModelSpec(obs="multimodal", estimates=True)
     with pytest.raises(ValueError, match="model.estimates must be true or false"):
@@ -235,7 +255,8 @@ def test_image_vector_puts_the_multimodal_vector_beside_the_latent():
     moved = obs.clone()
     moved["observation"] = 1.0 - moved["observation"]
     assert not torch.allclose(actor(moved.clone())["action"], a1)
-    assert critic(actor(obs.clone()))["state_action_value"].shape == (2, 3, 1)
+    q = critic(with_state(spec, actor, actor(obs.clone())))["state_action_value"]
+    assert q.shape == (2, 3, 1)
     assert {"log_belief", "measurement", "target_estimate"} <= set(
         DeployedActor(spec, actor).in_keys
     )
@@ -262,7 +283,9 @@ def test_model_spec_new_fields_default_to_the_old_layout_and_are_validated():
 
 
 def test_image_networks_read_the_time_next_to_the_position():
-    spec = ModelSpec(obs="image", image_size=8, num_targets=2, time_feature=True)
+    spec = ModelSpec(
+        obs="image", image_size=8, num_targets=2, **{**PAPER_IMAGE, "time_feature": True}
+    )
     torch.manual_seed(0)
     actor, critic, value = make_actor(spec), make_critic(spec), make_value(spec)
     td = TensorDict(
@@ -274,7 +297,7 @@ def test_image_networks_read_the_time_next_to_the_position():
         [4],
     )
     a1 = actor(td.clone())["action"]
-    assert critic(actor(td.clone()))["state_action_value"].shape == (4, 1)
+    assert critic(with_state(spec, actor, actor(td.clone())))["state_action_value"].shape == (4, 1)
     assert value(td.clone())["state_value"].shape == (4, 1)
     td["time_left"] = torch.zeros(4, 1)
     assert not torch.allclose(actor(td.clone())["action"], a1)  # the time reaches the head
@@ -288,12 +311,18 @@ def test_image_networks_read_the_time_next_to_the_position():
             {"belief_stats": True, "time_feature": True},
         ),
         (
-            {"obs": "image", "image_size": 8, "image_dtype": "float32", "time_feature": True},
+            {"obs": "image", "image_size": 8, "image_dtype": "float32", **PAPER_IMAGE}
+            | {"time_feature": True},
             {"image_size": 8, "time_feature": True},
         ),
         (
-            {"obs": "image", "image_size": 8, "image_dtype": "float32", "belief_stats": True},
+            {"obs": "image", "image_size": 8, "image_dtype": "float32", **PAPER_IMAGE}
+            | {"belief_stats": True},
             {"image_size": 8, "belief_stats": True},
+        ),
+        (  # the image default: the multimodal vector (with statistics and time) by the latent
+            {"obs": "image", "image_size": 8, "image_dtype": "float32"},
+            {"image_size": 8, "vector": True, "belief_stats": True, "time_feature": True},
         ),
     ],
 )
@@ -470,28 +499,21 @@ def test_prioritized_replay_weights_samples_and_follows_updated_priorities():
     T.update_priorities(uniform, uniform.sample(4), torch.ones(4))  # a no-op, no error
 
 
-@pytest.mark.parametrize("per_batch", [True, False])
-def test_replay_samples_of_a_batch_are_stored_transitions_of_the_batch_size(per_batch):
-    cfg = _cfg(
-        [
-            "optim.batch_size=8",
-            "replay_buffer.size=100",
-            f"replay_buffer.sample_per_batch={per_batch}",
-        ]
-    )
+def test_replay_samples_of_a_batch_are_stored_transitions_of_the_batch_size():
+    cfg = _cfg(["optim.batch_size=8", "replay_buffer.size=100"])
     buffer = T.make_replay_buffer(cfg, "cpu")
     buffer.extend(_hand_batch(0, length=16, end_at=99))
     calls = []
     sample = buffer.sample
     buffer.sample = lambda *a, **k: calls.append(k.get("batch_size")) or sample(*a, **k)
-    samples = list(T.replay_samples(cfg, buffer, 5))
+    samples = list(T.replay_samples(buffer, 5))
     assert len(samples) == 5 and all(s.shape == (8,) for s in samples)
-    assert calls == ([40] if per_batch else [None] * 5)  # one draw, or one per update
+    assert calls == [40]  # one draw for the batch's five updates
     for s in samples:  # each row a stored transition: next observation = observation + 0.5
         torch.testing.assert_close(s["next", "observation"], s["observation"] + 0.5)
         assert ((s["observation"] >= 0) & (s["observation"] < 16)).all()
     # the one draw covers the buffer as separate draws do (uniform, with replacement)
-    seen = torch.cat([s["observation"].view(-1) for s in T.replay_samples(cfg, buffer, 50)])
+    seen = torch.cat([s["observation"].view(-1) for s in T.replay_samples(buffer, 50)])
     assert seen.unique().numel() == 16
 
 
@@ -499,7 +521,7 @@ def test_prioritized_replay_samples_each_update_after_the_last_priorities():
     cfg = _cfg(["replay_buffer.prioritized=true", "optim.batch_size=64", "replay_buffer.size=100"])
     buffer = T.make_replay_buffer(cfg, "cpu")
     buffer.extend(_hand_batch(0, length=16, end_at=99))
-    samples = T.replay_samples(cfg, buffer, 2)  # sample_per_batch: true is ignored here
+    samples = T.replay_samples(buffer, 2)  # one draw per update, not one per batch
     first = next(samples)
     hot = first["index"][0].item()
     err = torch.where(first["index"] == hot, 100.0, 1e-6)
@@ -546,6 +568,8 @@ def test_the_recipes_train_on_prioritized_replay_and_write_the_td_errors_back(
     assert out["progress"]["updates"] == len(calls) > 0
     for kind, weight, err in calls:
         assert kind is TensorDictPrioritizedReplayBuffer
-        assert weight is not None and err.shape == weight.shape == (cfg.optim.batch_size,)
+        assert weight is not None and weight.shape == (cfg.optim.batch_size,)
+        # per sample, or per critic and sample (TD3's twins; update_priorities keeps the larger)
+        assert err.shape in (weight.shape, (2, *weight.shape))
         assert torch.isfinite(err).all() and (err >= 0).all()
     assert len({round(float(e.sum()), 6) for _, _, e in calls}) > 1  # errors of real updates
