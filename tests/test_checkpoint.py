@@ -93,15 +93,10 @@ def test_loaded_actor_acts_like_the_trained_one_on_the_base_env(tmp_path, obs):
     spec = ModelSpec(obs=obs, image_size=16, num_targets=2)
     state, actor = actor_checkpoint(spec)
     save_checkpoint(state, tmp_path / "a.pt")
-    # The transformed env computes the observation the actor was trained on ...
+    # The transformed env computes the observation the actor was trained on (the defaults':
+    # with the belief statistics and the time, and for the image the vector beside it) ...
     tenv = make_env(
-        obs,
-        image_size=16,
-        image_dtype="uint8",
-        num_targets=2,
-        grid_size=24,
-        batch_size=(3,),
-        seed=5,
+        obs, **spec.observation_kwargs(), num_targets=2, grid_size=24, batch_size=(3,), seed=5
     )
     expected = actor(tenv.reset())["action"]
     # ... and the loaded policy computes it itself from the plain env's keys, truth removed.
@@ -112,7 +107,11 @@ def test_loaded_actor_acts_like_the_trained_one_on_the_base_env(tmp_path, obs):
 
 
 def test_image_actor_runs_with_other_target_counts_and_grids(tmp_path):
-    state, _ = actor_checkpoint(ModelSpec(obs="image", image_size=16, num_targets=2))
+    # no per-target input beside the image (no vector, no statistics): any m
+    spec = ModelSpec(
+        obs="image", image_size=16, num_targets=2, vector=False, belief_stats=False, max_steps=3
+    )
+    state, _ = actor_checkpoint(spec)
     save_checkpoint(state, tmp_path / "a.pt")
     env = ActiveLocalizationEnv(num_targets=5, grid_size=20, max_steps=3, batch_size=(2,), seed=0)
     stats = run_episodes(env, load_actor(tmp_path / "a.pt", env))
@@ -130,11 +129,18 @@ def test_multimodal_actor_refuses_a_different_target_count_or_sensor(tmp_path, t
 
 def test_a_target_sum_actor_runs_with_other_target_counts(tmp_path):
     spec = ModelSpec(
-        obs="multimodal", heading="atan2", actor_net="target_sum", belief_stats=True, num_targets=2
+        obs="multimodal",
+        heading="atan2",
+        actor_net="target_sum",
+        belief_stats=True,
+        time_feature=True,
+        max_steps=4,
+        num_targets=2,
     )
     state, actor = actor_checkpoint(spec)
     save_checkpoint(state, tmp_path / "a.pt")
-    kw = dict(grid_size=16, max_steps=4, batch_size=(3,), seed=2, belief_stats=True)
+    kw = dict(grid_size=16, max_steps=4, batch_size=(3,), seed=2)
+    kw.update(belief_stats=True, time_feature=True)
     tenv = make_env("multimodal", num_targets=5, **kw)
     expected = actor(tenv.reset())["action"]
     env = ActiveLocalizationEnv(num_targets=5, grid_size=16, max_steps=4, batch_size=(3,), seed=2)
@@ -144,15 +150,16 @@ def test_a_target_sum_actor_runs_with_other_target_counts(tmp_path):
 
 
 def test_weights_that_do_not_fit_the_spec_are_refused(tmp_path, tiny_env):
-    state, _ = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
-    state["model"] = ModelSpec(obs="multimodal", num_targets=2, hidden=(32, 32)).to_dict()
+    spec = ModelSpec(obs="multimodal", num_targets=2, max_steps=10)  # tiny_env's episode
+    state, _ = actor_checkpoint(spec)
+    state["model"] = ModelSpec(**{**spec.to_dict(), "hidden": (32, 32)}).to_dict()
     save_checkpoint(state, tmp_path / "a.pt")
     with pytest.raises(CheckpointError, match="do not match"):
         load_actor(tmp_path / "a.pt", tiny_env())
 
 
 def test_version_1_td3_format_files_still_load_and_evaluate(tmp_path, tiny_env):
-    state, actor = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2))
+    state, actor = actor_checkpoint(ModelSpec(obs="multimodal", num_targets=2, max_steps=10))
     state.update(format="activeloc.td3", version=1)  # as written before the neutral name
     save_checkpoint(state, tmp_path / "old.pt")
     policy = load_actor(tmp_path / "old.pt", tiny_env())
@@ -193,7 +200,8 @@ def test_an_image_actor_with_per_target_inputs_refuses_another_m_or_sensor(tmp_p
     """An image actor reading the vector (or statistics, estimates) beside the image has a fixed
     m, and with the vector the trained sensor too: clear errors, not a shape failure; a plain
     image actor still runs at any m."""
-    spec = ModelSpec(obs="image", image_size=8, latent_dim=4, vector=True, belief_stats=True)
+    kw = dict(obs="image", image_size=8, latent_dim=4, max_steps=5)  # the envs' 5 steps
+    spec = ModelSpec(**kw, vector=True, belief_stats=True)
     state, _ = actor_checkpoint(spec)
     path = save_checkpoint(state, tmp_path / "vector.pt")
     env = ActiveLocalizationEnv(num_targets=2, grid_size=16, max_steps=5)
@@ -202,12 +210,14 @@ def test_an_image_actor_with_per_target_inputs_refuses_another_m_or_sensor(tmp_p
     with pytest.raises(CheckpointError, match="image actor for num_targets=2 that reads"):
         load_actor(path, ActiveLocalizationEnv(num_targets=3, grid_size=16, max_steps=5))
     with pytest.raises(CheckpointError, match="trained with sensor='bearing', the env has 'range'"):
-        load_actor(path, ActiveLocalizationEnv(sensor="range", num_targets=2, grid_size=16))
-    stats = ModelSpec(obs="image", image_size=8, latent_dim=4, estimates=True)
+        load_actor(
+            path, ActiveLocalizationEnv(sensor="range", num_targets=2, grid_size=16, max_steps=5)
+        )
+    stats = ModelSpec(**kw, vector=False, belief_stats=False, estimates=True)
     path = save_checkpoint(actor_checkpoint(stats)[0], tmp_path / "estimates.pt")
     with pytest.raises(CheckpointError, match="image actor for num_targets=2"):
         load_actor(path, ActiveLocalizationEnv(num_targets=4, grid_size=16, max_steps=5))
-    plain = ModelSpec(obs="image", image_size=8, latent_dim=4)
+    plain = ModelSpec(**kw, vector=False, belief_stats=False)
     path = save_checkpoint(actor_checkpoint(plain)[0], tmp_path / "plain.pt")
     four = ActiveLocalizationEnv(num_targets=4, grid_size=16, max_steps=5)
     assert load_actor(path, four)(four.reset())["action"].shape == (1,)
