@@ -278,7 +278,10 @@ def test_compare_scores_a_checkpoint_next_to_the_planners(tmp_path, capsys):
     from activeloc.checkpoint import save_checkpoint
     from activeloc.models import ModelSpec
 
-    spec = ModelSpec(obs="multimodal", sensor="bearing", num_targets=2, hidden=(16, 16))
+    # max_steps: SMALL's episode length, which the time feature reads
+    spec = ModelSpec(
+        obs="multimodal", sensor="bearing", num_targets=2, hidden=(16, 16), max_steps=8
+    )
     ckpt = save_checkpoint(actor_checkpoint(spec)[0], tmp_path / "last.pt")
     args = [*SMALL, "--compare", "checkpoint,random", "--checkpoint", str(ckpt), "--json"]
     assert ev.main(args) == 0
