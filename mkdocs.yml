@@ -20,6 +20,7 @@ nav:
       - Reproducing the tables: reproduce.md
   - Reference:
       - The environment: env.md
+      - Configuration: config.md
       - API: api.md
   - Results: results.md
   - Experiment log: experiment-log.md

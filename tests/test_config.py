@@ -77,3 +77,23 @@ def _flat(tree: dict, prefix: str = "") -> dict:
         else:
             out[f"{prefix}{k}"] = v
     return out
+
+
+def test_the_configuration_reference_page_is_the_yaml():
+    from activeloc.config_reference import markdown, rows
+
+    page = (RECIPES.parent / "docs" / "config.md").read_text()
+    assert page == markdown(RECIPES), "regenerate: python -m activeloc.config_reference recipes"
+    # every composed key of the TD3 configs is on the page
+    listed = {
+        k for line in page.splitlines() if line.startswith("| `") for k in [line[3:].split("`")[0]]
+    }
+    with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
+        for name in ("config_multimodal", "config_image"):
+            flat = _flat(OmegaConf.to_container(compose(config_name=name)))
+            missing = {k for k in flat if not k.startswith("hydra")} - listed
+            assert not missing, (name, missing)
+    assert rows("a:\n  b: 1  # one\n    # more\nc:  # block\n  # not b's\n  d: x\n") == [
+        ("a.b", "1", "one more"),
+        ("c.d", "x", ""),
+    ]

@@ -400,3 +400,13 @@ def test_old_spec_without_a_field_reads_the_01_default():
         make_sac_actor(ModelSpec(obs="multimodal", heading="atan2"))
     with pytest.raises(ValueError, match="unknown model spec field"):
         ModelSpec.from_dict({**old, "frobnicate": 1})
+
+
+def test_init_from_takes_a_shipped_actor_by_name():
+    from activeloc import pretrained
+
+    name = pretrained.names()[0]
+    cfg = config("multimodal", f"init_from=pretrained:{name}", "model.activation=tanh")
+    T.td3.validate(cfg)  # the name resolves to the shipped file
+    with pytest.raises(T.ConfigError, match="init_from: unknown pretrained actor 'nope'"):
+        T.td3.validate(config("multimodal", "init_from=pretrained:nope"))

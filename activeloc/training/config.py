@@ -247,3 +247,4 @@ def make_model_spec(cfg: DictConfig) -> ModelSpec:
         num_targets=p.num_targets,
         max_steps=p.max_steps,
     )
+

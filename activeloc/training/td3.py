@@ -10,7 +10,6 @@ backward, step and the ``SoftUpdate`` target step) is written in the recipe,
 from __future__ import annotations
 
 import copy
-from pathlib import Path
 
 import torch
 from omegaconf import DictConfig
@@ -29,6 +28,7 @@ from activeloc.models import (
     tanh_spec,
     wraps_heading,
 )
+from activeloc.pretrained import resolve as resolve_pretrained
 from activeloc.training.config import ConfigError, check, check_bool, validate_off_policy
 from activeloc.training.distill import heading_loss
 
@@ -74,7 +74,11 @@ def validate(cfg: DictConfig) -> None:
         if not isinstance(init_from, str) or not init_from:
             raise ConfigError(f"init_from must be null or a checkpoint path, got {init_from!r}")
         # A resumed run already holds its actor; only a fresh run reads the file.
-        if not cfg.resume and not Path(init_from).is_file():
+        try:
+            source = resolve_pretrained(init_from)  # pretrained:<name>: a shipped actor
+        except ValueError as err:
+            raise ConfigError(f"init_from: {err}") from err
+        if not cfg.resume and not source.is_file():
             raise ConfigError(
                 f"init_from: checkpoint {init_from!r} does not exist (or is not a file)"
             )
@@ -100,7 +104,8 @@ def make_networks(spec: ModelSpec, device=None):
 
 
 def warm_start(cfg: DictConfig, spec: ModelSpec, actor) -> dict | None:
-    """``init_from=<checkpoint>``: load that run's actor (e.g. a distilled one) into ``actor``.
+    """``init_from=<checkpoint>``: load that run's actor (e.g. a distilled one, or a shipped
+    ``pretrained:<name>``) into ``actor``.
 
     Call it on a fresh run before :func:`make_loss`, so the target actor starts as the loaded
     one too. Returns :func:`~activeloc.training.distill.init_actor_from`'s ``{"algorithm",
