@@ -247,4 +247,3 @@ def make_model_spec(cfg: DictConfig) -> ModelSpec:
         num_targets=p.num_targets,
         max_steps=p.max_steps,
     )
-
