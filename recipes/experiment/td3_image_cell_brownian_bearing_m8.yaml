@@ -1,7 +1,7 @@
 # @package _global_
 # Pure TD3 (no expert), td3_image.py's default with only the cell changed (brownian bearing m8).
-# The row on the results page was trained at commit b353fa6 (the same TD3 through a hand-written
-# update); this config trains it through TorchRL's TD3Loss.
+# The row on the results page was trained by 0.1's recipe (the same TD3 through a hand-written
+# update; 0.1's last commit is b353fa6); this config trains it through TorchRL's TD3Loss.
 #   bash benchmarks/learned_rows.sh td3_image td3_image_cell_brownian_bearing_m8 0 checkpoint,random,greedy-local
 env:
   sensor: bearing
