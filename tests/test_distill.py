@@ -21,13 +21,15 @@ from activeloc.transforms import make_env
 
 # A 16 x 16 grid, 4 envs, 10-step episodes: one DAgger iteration is one 40-frame batch.
 TINY = (
-    "env.grid_size=16 env.num_envs=4 env.max_steps=10 model.image_size=16 "
+    "env.grid_size=16 env.num_envs=4 env.max_steps=10 "
     "collector.total_frames=160 collector.frames_per_batch=40 "
     "optim.batch_size=16 optim.utd_ratio=0.1 replay_buffer.size=1000 "
     "eval.every_frames=80 eval.episodes=3 eval.final_episodes=3 eval.baselines=[random] "
     "checkpoint.every_frames=80 logger.backends=[csv] logger.progress_bar=false "
     "logger.episode_figures=false"
 ).split()
+# The image actor: the model group's image networks, on a 16 x 16 image.
+IMAGE = ["model=image", "model.image_size=16"]
 # The recipe runs as a script in a subprocess: it must import this checkout's activeloc.
 HERE = {"PYTHONPATH": str(ROOT)}
 
@@ -163,7 +165,8 @@ def test_dataset_state_round_trips_oldest_first_after_wrapping():
 @pytest.mark.parametrize("obs", ["multimodal", "image"])
 def test_distill_recipe_end_to_end_then_the_evaluation_cli(tmp_path, obs):
     run_dir = tmp_path / "run"
-    args = [str(RECIPES / "distill.py"), *TINY, f"model.obs={obs}", f"run_dir={run_dir}"]
+    model = IMAGE if obs == "image" else ["model=multimodal"]
+    args = [str(RECIPES / "distill.py"), *TINY, *model, f"run_dir={run_dir}"]
     out = run(args, tmp_path, HERE)
     assert out.returncode == 0, out.stderr[-3000:]
     ckpt = run_dir / "checkpoints" / "last.pt"
@@ -316,7 +319,7 @@ def test_init_from_fine_tunes_a_distilled_actor_after_a_critic_warm_up(tmp_path)
     assert state["anchor"].keys() == net.keys()
     for name, value in net.items():
         torch.testing.assert_close(state["anchor"][name], value, rtol=0, atol=0)
-    assert state["history"]["train/anchor_heading_loss"]
+    assert state["history"]["train/anchor_loss"]
     resumed = td3.train(
         _td3_config(
             [*anchored_cfg, f"resume={anchored['checkpoint']}", "collector.total_frames=240"]
@@ -367,7 +370,7 @@ def test_init_from_an_actor_for_other_networks_exits_with_the_fields(tmp_path):
     [
         ("collector.init_random_frames=40", "collector.init_random_frames must be 0"),
         (
-            "collector.kind=multi_sync +collector.num_workers=1",
+            "collector.kind=multi_sync collector.num_workers=1",
             "collector.kind must be 'single' for distillation",
         ),
         ("dagger.expert=oracle", "dagger.expert must be one of"),
@@ -385,21 +388,21 @@ def test_config_errors_name_the_field(override, message):
 def test_default_config_is_valid_and_the_cli_reports_bad_values(tmp_path):
     with initialize_config_dir(config_dir=str(RECIPES), version_base=None):
         T.validate_config(compose(config_name="config_distill"), "multimodal", "distill")
-        image = compose(config_name="config_distill", overrides=["model.obs=image"])
-        T.validate_config(D.for_obs(image, "image"), "image", "distill")
-        assert image.model.belief_stats  # a copy: the composed config is left as it was
-        # ... and the other way round: the image-only robot channel is off for a vector actor
-        vector = compose(config_name="config_distill", overrides=["model.robot_channel=true"])
-        T.validate_config(D.for_obs(vector, "multimodal"), "multimodal", "distill")
-        assert D.for_obs(image, "image").model.belief_stats is False
-        # the target-sum actor splits the vector: an image run of the same config gets the MLP
+        image = compose(config_name="config_distill", overrides=["model=image"])
+        T.validate_config(image, "image", "distill")
+        assert image.model.obs == "image" and image.model.vector and image.model.belief_stats
+        # each group holds its own fields: no image field for the vector actor, no
+        # target-sum actor for the image one; added anyway, they are refused by name
+        multimodal = compose(config_name="config_distill")
+        assert "robot_channel" not in multimodal.model and "actor_net" not in image.model
+        vector = compose(config_name="config_distill", overrides=["+model.robot_channel=true"])
+        with pytest.raises(T.ConfigError, match="model.robot_channel must be false"):
+            T.validate_config(vector, "multimodal", "distill")
         image_sum = compose(
-            config_name="config_distill",
-            overrides=["model.obs=image", "model.actor_net=target_sum"],
+            config_name="config_distill", overrides=["model=image", "+model.actor_net=target_sum"]
         )
-        assert D.for_obs(image_sum, "image").model.actor_net == "mlp"
-        T.validate_config(D.for_obs(image_sum, "image"), "image", "distill")
-        assert D.for_obs(image_sum, "multimodal").model.actor_net == "target_sum"
+        with pytest.raises(T.ConfigError, match="model.actor_net must be 'mlp' for obs='image'"):
+            T.validate_config(image_sum, "image", "distill")
     bad = run(
         [str(RECIPES / "distill.py"), "model.obs=video", f"run_dir={tmp_path}"], tmp_path, HERE
     )
@@ -434,8 +437,8 @@ def test_init_from_names_the_image_input_fields_that_differ(tmp_path):
     fresh = make_actor(saved)
     D.init_actor_from(fresh, saved, path)  # the same fields load
     for other, field in (
-        (ModelSpec(**base, belief_stats=True), "vector"),
-        (ModelSpec(**base, estimates=True), "estimates"),
+        (ModelSpec(**base, vector=False, belief_stats=True), "vector"),
+        (ModelSpec(**base, vector=False, belief_stats=False, estimates=True), "estimates"),
     ):
         with pytest.raises(CheckpointError, match=rf"{field}: checkpoint"):
             D.init_actor_from(make_actor(other), other, path)
