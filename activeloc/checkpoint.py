@@ -255,13 +255,14 @@ def training_state(
     *,
     algorithm: str,
     exploration=None,
-    anchor: dict | None = None,
+    anchor=None,
 ) -> dict:
     """Everything a resumed run needs, as tensors and plain containers (``weights_only`` safe).
 
     ``actor`` is the deterministic actor that evaluation loads; ``optimizers`` maps names to
     optimizers; ``exploration`` is TD3's noise module (None for algorithms without one);
-    ``anchor`` the frozen actor weights of TD3's ``optim.bc_coef`` (saved as ``"anchor"``).
+    ``anchor`` the frozen actor of TD3's ``optim.bc_coef`` (its network's weights are saved as
+    ``"anchor"``).
     """
     state = {
         "format": FORMAT,
@@ -280,7 +281,7 @@ def training_state(
     if exploration is not None:
         state["exploration"] = exploration.state_dict()
     if anchor is not None:
-        state["anchor"] = {k: v.detach() for k, v in anchor.items()}
+        state["anchor"] = {k: v.detach() for k, v in anchor[0].module.state_dict().items()}
     return state
 
 

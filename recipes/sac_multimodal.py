@@ -93,7 +93,7 @@ def train(cfg) -> dict:
         if len(buffer) >= max(cfg.optim.learning_starts, cfg.optim.batch_size):
             losses = []
             num_updates = max(1, round(cfg.optim.utd_ratio * frames))
-            for sample in T.replay_samples(cfg, buffer, num_updates):  # one draw (uniform replay)
+            for sample in T.replay_samples(buffer, num_updates):  # one draw (uniform replay)
                 progress["updates"] += 1
                 losses.append(update(sample))
                 # SACLoss weighted its critic loss by priority_weight and wrote |Q - target|

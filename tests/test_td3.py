@@ -74,6 +74,18 @@ def sample(spec, n=16, seed=1) -> TensorDict:
     return TensorDict({**obs(), "action": action, "next": nxt}, batch_size=[n])
 
 
+class Env:  # what training_state reads of the env: the base env's generator
+    class base_env:
+        rng = torch.Generator().manual_seed(0)
+
+
+class Log:  # and of the logger
+    history = {}
+
+    def wandb_id(self):
+        return None
+
+
 def snapshot(module) -> dict:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
@@ -319,16 +331,6 @@ def test_training_state_reloads_into_fresh_objects(obs, tmp_path):
     for step in range(4):
         update(td.clone(), update_actor=step % 2 == 1)
 
-    class Env:  # what training_state reads of the env: the base env's generator
-        class base_env:
-            rng = torch.Generator().manual_seed(0)
-
-    class Log:
-        history = {}
-
-        def wandb_id(self):
-            return None
-
     state = C.training_state(
         cfg, spec, parts["actor"], parts["loss"], parts["optim"], Env, {"frames": 1}, Log(),
         algorithm="td3",
@@ -410,3 +412,21 @@ def test_init_from_takes_a_shipped_actor_by_name():
     T.td3.validate(cfg)  # the name resolves to the shipped file
     with pytest.raises(T.ConfigError, match="init_from: unknown pretrained actor 'nope'"):
         T.td3.validate(config("multimodal", "init_from=pretrained:nope"))
+
+
+def test_the_anchor_is_saved_and_resumes_as_the_same_actor(tmp_path):
+    init = ["init_from=" + __file__, "optim.bc_coef=0.8"]
+    cfg, spec, parts, _ = build("multimodal", *init, anchor_seed=5)
+
+    state = C.training_state(
+        cfg, spec, parts["actor"], parts["loss"], parts["optim"], Env, {"frames": 1}, Log(),
+        algorithm="td3", anchor=parts["anchor"],
+    )  # fmt: skip
+    C.save_checkpoint(state, tmp_path / "last.pt")
+    saved = C.load_checkpoint(tmp_path / "last.pt")
+    again = T.td3.make_anchor(cfg, parts["actor"], saved)  # a resumed run: the saved weights
+    obs = sample(spec).select("observation")
+    with torch.no_grad():
+        want = parts["anchor"](obs.clone())["action"]
+        torch.testing.assert_close(again(obs.clone())["action"], want, atol=0, rtol=0)
+        assert not torch.allclose(parts["actor"](obs.clone())["action"], want)
