@@ -316,10 +316,13 @@ def test_bc_coef_needs_init_from_and_a_resumed_anchor():
     [
         ("compile.compile=yes", "compile.compile must be true or false"),
         ("compile.mode=fast", "compile.mode must be null"),
+        ("compile.cudagraphs=true", "compile.cudagraphs=true .* needs a CUDA device"),
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
     ],
 )
 def test_td3_fields_are_validated(override, match):
+    if "cudagraphs" in override and torch.cuda.is_available():
+        pytest.skip("a CUDA device is there: the CUDA graph is allowed")
     with pytest.raises(T.ConfigError, match=match):
         T.validate_config(config("multimodal", override), obs="multimodal", algorithm="td3")
 

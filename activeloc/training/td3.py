@@ -56,7 +56,14 @@ def validate(cfg: DictConfig) -> None:
     check(cfg, "exploration.final_scale", float, 0, 1)
     check(cfg, "exploration.annealing_frames", int, 1)
     check_bool(cfg, "compile.compile")
-    check_bool(cfg, "compile.cudagraphs")
+    if check_bool(cfg, "compile.cudagraphs"):
+        from activeloc.training.run import resolve_device
+
+        if resolve_device(cfg.device).type != "cuda":
+            raise ConfigError(
+                "compile.cudagraphs=true captures the update in a CUDA graph, so it needs a CUDA "
+                f"device; device={cfg.device} runs on {resolve_device(cfg.device)}"
+            )
     mode = cfg.compile.mode
     if mode is not None and mode not in ("default", "reduce-overhead", "max-autotune"):
         raise ConfigError(
