@@ -1,7 +1,7 @@
 """Where a TD3 recipe's time goes: collection, buffer writes, sampling, updates, per batch.
 
     python benchmarks/train_throughput.py                          # both recipes, eager vs compile
-    python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl eager
+    python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl eager novmap
     python benchmarks/train_throughput.py --obs image model.image_size=48   # config overrides
     python benchmarks/train_throughput.py --obs multimodal --impl eager eager@env.num_envs=16
 
@@ -9,9 +9,10 @@ Builds the recipe's own pieces from its config (``recipes/config_<obs>.yaml`` wi
 overrides: training env, noisy actor, single collector, replay buffer, TorchRL's TD3Loss and
 SoftUpdate, the optimizers and ``recipes/td3_image.py``'s ``make_update``), fills the buffer
 with ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase
-by phase. ``--impl`` picks the update's levers: ``eager`` (the default config) or ``compile``
+by phase. ``--impl`` picks the update's levers: ``eager`` (the default config), ``compile``
 (``compile.compile=true``: ``torch.compile`` of the update function, compiled during the
-warm-up); ``IMPL@key=value,...`` adds config overrides to one impl alone
+warm-up) or ``novmap`` (``TD3Loss(deactivate_vmap=True)``: the twin critics in a loop);
+``IMPL@key=value,...`` adds config overrides to one impl alone
 (``eager@optim.batch_size=256``; ``eager@num_threads=2`` runs that impl's batches on 2 torch
 threads, the others on ``--threads``). Several impls are interleaved: each is built and
 warmed, then their timed batches go in turn (A B A B ...) in this process, so their ratios
@@ -42,7 +43,9 @@ from td3_image import make_update  # noqa: E402  (the recipe's own update)
 
 CONFIGS = {"multimodal": "config_multimodal", "image": "config_image"}
 PHASES = ("collect", "extend", "sample", "update", "other")
-IMPLS = {"eager": [], "compile": ["compile.compile=true"]}
+IMPLS = {"eager": [], "compile": ["compile.compile=true"], "novmap": []}
+# TD3Loss keywords per impl: novmap evaluates the twin critics in a loop instead of torch.vmap.
+LOSS_KWARGS = {"novmap": {"deactivate_vmap": True}}
 
 
 def load_cfg(obs: str, overrides=()):
@@ -72,7 +75,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, device)
     actor, encoder, policy, critic = T.td3.make_networks(spec, device)
-    loss, target_updater = T.td3.make_loss(cfg, spec, policy, critic)
+    loss, target_updater = T.td3.make_loss(cfg, spec, policy, critic, **LOSS_KWARGS.get(impl, {}))
     exploration = T.td3.make_exploration(cfg, spec, actor)
     optim = T.td3.make_optimizers(cfg, loss, encoder)
     update = make_update(cfg, loss, target_updater, optim, encoder, policy)
@@ -169,7 +172,9 @@ def impl_name(text: str) -> str:
     """argparse type of ``--impl``: a known impl, optionally ``@key=value,...``."""
     name, at, extra = text.partition("@")
     if name not in IMPLS or (at and not all("=" in kv for kv in extra.split(","))):
-        raise argparse.ArgumentTypeError(f"{text!r}: use one of {IMPLS}, optionally @key=value,...")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: use one of {list(IMPLS)}, optionally @key=value,..."
+        )
     return text
 
 

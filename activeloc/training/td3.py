@@ -169,10 +169,13 @@ def anchor_loss(policy, anchor, sample, q: torch.Tensor) -> torch.Tensor:
     return q.abs().mean() * heading_loss(heading, target).mean()
 
 
-def make_loss(cfg: DictConfig, spec: ModelSpec, policy, critic) -> tuple[TD3Loss, SoftUpdate]:
+def make_loss(
+    cfg: DictConfig, spec: ModelSpec, policy, critic, **loss_kwargs
+) -> tuple[TD3Loss, SoftUpdate]:
     """TorchRL's TD3 loss (twin critics, target policy smoothing, delayed targets) and its
     SoftUpdate, with the TD(0) value estimator (``gamma ** steps_to_next_obs`` on n-step
-    transitions).
+    transitions). ``loss_kwargs`` go to ``TD3Loss`` (``benchmarks/train_throughput.py`` times
+    ``deactivate_vmap=True`` with them).
 
     The smoothed target action is clamped to the tanh range [-k pi, k pi], not to [-pi, pi]: the
     critic reads (cos a, sin a), so a heading pushed past pi by the noise just goes round.
@@ -188,6 +191,7 @@ def make_loss(cfg: DictConfig, spec: ModelSpec, policy, critic) -> tuple[TD3Loss
         loss_function=o.loss_function,
         delay_actor=True,
         delay_qvalue=True,
+        **loss_kwargs,
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=o.gamma)
     return loss, SoftUpdate(loss, eps=o.target_update_polyak)
