@@ -1,6 +1,6 @@
 """Where a TD3 recipe's time goes: collection, buffer writes, sampling, updates, per batch.
 
-    python benchmarks/train_throughput.py                          # both recipes, eager vs compile
+    python benchmarks/train_throughput.py                          # both recipes, eager vs novmap
     python benchmarks/train_throughput.py --obs multimodal --batches 10 --impl eager novmap
     python benchmarks/train_throughput.py --obs image model.image_size=48   # config overrides
     python benchmarks/train_throughput.py --obs multimodal --impl eager eager@env.num_envs=16
@@ -9,9 +9,10 @@ Builds the recipe's own pieces from its config (``recipes/config_<obs>.yaml`` wi
 overrides: training env, noisy actor, single collector, replay buffer, TorchRL's TD3Loss and
 SoftUpdate, the optimizers and ``recipes/td3_image.py``'s ``make_update``), fills the buffer
 with ``--warmup`` untimed batches, then times ``--batches`` batches of the recipe's loop, phase
-by phase. ``--impl`` picks the update's levers: ``eager`` (the default config), ``compile``
-(``compile.compile=true``: ``torch.compile`` of the update function, compiled during the
-warm-up) or ``novmap`` (``TD3Loss(deactivate_vmap=True)``: the twin critics in a loop);
+by phase. ``--impl`` picks the update's levers: ``eager`` (the recipe's), ``compile``
+(``torch.compile`` of the recipe's update function, compiled during the warm-up; on the CPU
+with torch 2.14 / TorchRL 0.14 it recompiles at every call) or ``novmap``
+(``TD3Loss(deactivate_vmap=True)``: the twin critics in a loop);
 ``IMPL@key=value,...`` adds config overrides to one impl alone
 (``eager@optim.batch_size=256``; ``eager@num_threads=2`` runs that impl's batches on 2 torch
 threads, the others on ``--threads``). Several impls are interleaved: each is built and
@@ -43,7 +44,7 @@ from td3_image import make_update  # noqa: E402  (the recipe's own update)
 
 CONFIGS = {"multimodal": "config_multimodal", "image": "config_image"}
 PHASES = ("collect", "extend", "sample", "update", "other")
-IMPLS = {"eager": [], "compile": ["compile.compile=true"], "novmap": []}
+IMPLS = ("eager", "compile", "novmap")
 # TD3Loss keywords per impl: novmap evaluates the twin critics in a loop instead of torch.vmap.
 LOSS_KWARGS = {"novmap": {"deactivate_vmap": True}}
 
@@ -65,7 +66,7 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     # its batches (an interleaved run switches between impls); the others keep --threads.
     own_threads = any(kv.split("=", 1)[0] == "num_threads" for kv in extra)
     default_threads = torch.get_num_threads()
-    over = [*overrides, f"collector.kind={kind}", *IMPLS[impl], *extra]
+    over = [*overrides, f"collector.kind={kind}", *extra]
     cfg = load_cfg(obs, over)
     T.validate_config(cfg, obs=obs, algorithm="td3")
     threads = int(cfg.num_threads) if own_threads and cfg.num_threads else default_threads
@@ -79,6 +80,8 @@ def batches(obs: str, impl: str, overrides, warmup: int, kind: str = "single"):
     exploration = T.td3.make_exploration(cfg, spec, actor)
     optim = T.td3.make_optimizers(cfg, loss, encoder)
     update = make_update(cfg, loss, target_updater, optim, encoder, policy)
+    if impl == "compile":  # torch.compile of the whole update, as TorchRL's sota scripts offer
+        update = torch.compile(update)
     fpb = cfg.collector.frames_per_batch
     cfg.collector.total_frames = fpb * 10_000  # more than any run asks for
     cfg.collector.init_random_frames = fpb * warmup
@@ -172,9 +175,7 @@ def impl_name(text: str) -> str:
     """argparse type of ``--impl``: a known impl, optionally ``@key=value,...``."""
     name, at, extra = text.partition("@")
     if name not in IMPLS or (at and not all("=" in kv for kv in extra.split(","))):
-        raise argparse.ArgumentTypeError(
-            f"{text!r}: use one of {list(IMPLS)}, optionally @key=value,..."
-        )
+        raise argparse.ArgumentTypeError(f"{text!r}: use one of {IMPLS}, optionally @key=value,...")
     return text
 
 
@@ -184,9 +185,9 @@ def main() -> None:
     ap.add_argument(
         "--impl",
         nargs="+",
-        default=["eager", "compile"],
+        default=["eager", "novmap"],
         type=impl_name,
-        help=f"any of {list(IMPLS)}, each optionally with its own config overrides after '@', "
+        help=f"any of {IMPLS}, each optionally with its own config overrides after '@', "
         "comma-separated: eager@env.num_envs=16 (eager@num_threads=2: that impl on 2 threads)",
     )
     ap.add_argument(

@@ -23,8 +23,6 @@ anchor_loss`); ``optim.actor_frozen_frames`` lets the critic warm up on it first
 from __future__ import annotations
 
 import hydra
-import torch
-from tensordict.nn import CudaGraphModule
 
 from activeloc import checkpoint as C
 from activeloc import training as T
@@ -67,10 +65,6 @@ def make_update(cfg, loss, target_updater, optim, encoder=None, policy=None, anc
             target_updater.step()
         return out
 
-    if cfg.compile.compile:
-        update = torch.compile(update, mode=cfg.compile.mode)
-    if cfg.compile.cudagraphs:
-        update = CudaGraphModule(update, in_keys=[], out_keys=[], warmup=5)
     return update
 
 

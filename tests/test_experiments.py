@@ -17,7 +17,7 @@ EXPERIMENTS = sorted(p.stem for p in (RECIPES / "experiment").glob("*.yaml"))
 
 
 # Keys that say how the code runs, not what is learned: an experiment never sets them.
-IMPLEMENTATION_KEYS = ("compile", "num_threads", "device", "logger", "run_dir", "overwrite")
+IMPLEMENTATION_KEYS = ("num_threads", "device", "logger", "run_dir", "overwrite")
 
 
 def test_there_are_experiments():

@@ -236,7 +236,7 @@ def test_resume_from_a_corrupt_checkpoint_fails_clearly(tmp_path):
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
         ("model.obs=multimodal", "model.obs must be 'image' for this recipe"),
         ("checkpoint.keep_best=1", "checkpoint.keep_best must be true or false, got 1"),
-        ("compile.mode=fastest", "compile.mode must be null, default, reduce-overhead"),
+        ("optim.bc_coef=-1", "optim.bc_coef must be a finite number >= 0"),
     ],
 )
 def test_config_rejects_bad_values_with_the_field_name(override, message):

@@ -314,15 +314,11 @@ def test_bc_coef_needs_init_from_and_a_resumed_anchor():
 @pytest.mark.parametrize(
     "override, match",
     [
-        ("compile.compile=yes", "compile.compile must be true or false"),
-        ("compile.mode=fast", "compile.mode must be null"),
-        ("compile.cudagraphs=true", "compile.cudagraphs=true .* needs a CUDA device"),
+        ("optim.policy_noise=-1", "optim.policy_noise must be a finite number >= 0"),
         ("optim.policy_update_delay=0", "optim.policy_update_delay must be an integer >= 1"),
     ],
 )
 def test_td3_fields_are_validated(override, match):
-    if "cudagraphs" in override and torch.cuda.is_available():
-        pytest.skip("a CUDA device is there: the CUDA graph is allowed")
     with pytest.raises(T.ConfigError, match=match):
         T.validate_config(config("multimodal", override), obs="multimodal", algorithm="td3")
 
@@ -357,21 +353,6 @@ def test_a_loss_state_for_other_networks_is_refused_by_name():
     del saved[next(k for k in saved if k.startswith("qvalue_network_params"))]
     with pytest.raises(CheckpointError, match="does not fit these networks: missing"):
         C.load_loss_state(parts["loss"], saved)
-
-
-@pytest.mark.integration
-def test_compiled_update_matches_eager():
-    # no target smoothing noise: a compiled graph draws its random numbers its own way
-    _, spec, _, eager = build("multimodal", "optim.policy_noise=0")
-    _, _, _, compiled = build("multimodal", "optim.policy_noise=0", "compile.compile=true")
-    td = sample(spec)
-    for step in range(3):
-        torch.manual_seed(step)
-        want = eager(td.clone(), update_actor=step % 2 == 1)
-        torch.manual_seed(step)
-        got = compiled(td.clone(), update_actor=step % 2 == 1)
-        for key in want:
-            torch.testing.assert_close(got[key], want[key], atol=1e-4, rtol=1e-4)
 
 
 def test_atan2_heading_actor_covers_the_circle_without_a_seam():

@@ -29,7 +29,7 @@ from activeloc.models import (
     wraps_heading,
 )
 from activeloc.pretrained import resolve as resolve_pretrained
-from activeloc.training.config import ConfigError, check, check_bool, validate_off_policy
+from activeloc.training.config import ConfigError, check, validate_off_policy
 from activeloc.training.distill import heading_loss
 
 __all__ = [
@@ -46,8 +46,8 @@ __all__ = [
 
 
 def validate(cfg: DictConfig) -> None:
-    """The off-policy fields plus TD3's delays, target smoothing, exploration noise, compile
-    switches and the fine-tuning fields (``init_from``, ``optim.bc_coef``)."""
+    """The off-policy fields plus TD3's delays, target smoothing, exploration noise and the
+    fine-tuning fields (``init_from``, ``optim.bc_coef``)."""
     validate_off_policy(cfg)
     check(cfg, "optim.policy_update_delay", int, 1)
     check(cfg, "optim.policy_noise", float, 0)
@@ -55,20 +55,6 @@ def validate(cfg: DictConfig) -> None:
     check(cfg, "exploration.std", float, 0)
     check(cfg, "exploration.final_scale", float, 0, 1)
     check(cfg, "exploration.annealing_frames", int, 1)
-    check_bool(cfg, "compile.compile")
-    if check_bool(cfg, "compile.cudagraphs"):
-        from activeloc.training.run import resolve_device
-
-        if resolve_device(cfg.device).type != "cuda":
-            raise ConfigError(
-                "compile.cudagraphs=true captures the update in a CUDA graph, so it needs a CUDA "
-                f"device; device={cfg.device} runs on {resolve_device(cfg.device)}"
-            )
-    mode = cfg.compile.mode
-    if mode is not None and mode not in ("default", "reduce-overhead", "max-autotune"):
-        raise ConfigError(
-            f"compile.mode must be null, default, reduce-overhead or max-autotune, got {mode!r}"
-        )
     check(cfg, "optim.actor_frozen_frames", int, 0)
     check(cfg, "optim.bc_coef", float, 0)
     init_from = cfg.init_from

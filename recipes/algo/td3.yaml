@@ -20,8 +20,3 @@ exploration:  # AdditiveGaussianModule on the heading
   std: 0.6  # noise std (radians) at the start
   final_scale: 0.3  # the std is annealed linearly to final_scale * std ...
   annealing_frames: 40_000  # ... over this many frames
-
-compile:  # torch's levers for the update, as in TorchRL's sota scripts
-  compile: false  # torch.compile the update function
-  mode: null  # its mode: null (default), reduce-overhead, max-autotune
-  cudagraphs: false  # CUDA only: capture the update in a CUDA graph (tensordict's CudaGraphModule)
