@@ -9,7 +9,7 @@
 #
 # EXPERIMENT "default" trains the recipe as it is (no experiment config); its row is named after
 # the recipe (docs/data/learned/td3_multimodal_s0.json). The training's wall-clock seconds go to
-# the log's last line.
+# the log's last line. OUT=DIR writes the evaluation there instead of docs/data/learned.
 # The run goes to runs/learned/EXPERIMENT_sSEED; the evaluation JSON (every row) and its log to
 # docs/data/learned/EXPERIMENT_sSEED.{json,log}. The recipe's own final evaluation is skipped
 # (eval.final_episodes=0): the CLI's is the same harness, and the planners run once per cell.
@@ -38,7 +38,7 @@ else
     experiment=("+experiment=$exp")
 fi
 run=runs/learned/${exp}_s${seed}
-out=docs/data/learned
+out=${OUT:-docs/data/learned}  # OUT=folder: the evaluation elsewhere (a row not for the tables)
 mkdir -p "$out"
 if [[ -z ${SKIP_TRAIN:-} ]]; then  # SKIP_TRAIN=1: only evaluate an existing run
     start=$SECONDS
