@@ -7,6 +7,7 @@ against the NumPy reference, a full planner episode, and one TD3 update of each 
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 import numpy_reference as R
@@ -23,7 +24,6 @@ from test_recipes import RECIPES
 
 from activeloc import ActiveLocalizationEnv
 from activeloc import training as T
-from activeloc.models import make_actor, make_critic
 from activeloc.planners import make_planner
 
 pytestmark = pytest.mark.integration
@@ -73,9 +73,9 @@ def test_one_td3_update_of_each_paper_config(name, obs):
     spec = T.make_model_spec(cfg)
     env = T.make_train_env(cfg, spec, "cpu")
     assert env.base_env.params.grid_size == G
-    actor, critic = make_actor(spec), make_critic(spec)
-    loss, target_updater = T.td3.make_loss(cfg, spec, actor, critic)
-    optim = T.td3.make_optimizers(cfg, loss)
+    actor, encoder, policy, critic = T.td3.make_networks(spec)
+    loss, target_updater = T.td3.make_loss(cfg, spec, policy, critic)
+    optim = T.td3.make_optimizers(cfg, loss, encoder)
     with torch.no_grad():  # as in a collector
         exploration = T.td3.make_exploration(cfg, spec, actor)
         batch = env.rollout(10, exploration, break_when_any_done=False)  # 20 transitions
@@ -84,13 +84,12 @@ def test_one_td3_update_of_each_paper_config(name, obs):
     sample = buffer.sample()
     assert sample.shape == (cfg.optim.batch_size,)
     before = [p.detach().clone() for p in optim["actor"].param_groups[0]["params"]]
-    for opt, part in ((optim["critic"], loss.value_loss), (optim["actor"], loss.actor_loss)):
-        value, _ = part(sample)
-        assert math.isfinite(value.item())
-        opt.zero_grad()
-        value.backward()
-        opt.step()
-    target_updater.step()
+    sys.path.insert(0, str(RECIPES))
+    from td3_image import make_update  # the recipes' update
+
+    out = make_update(cfg, loss, target_updater, optim, encoder, policy)(sample, True)
+    assert math.isfinite(out["train/q_loss"].item())
+    assert math.isfinite(out["train/actor_loss"].item())
     after = optim["actor"].param_groups[0]["params"]
     assert any(not torch.equal(a, b) for a, b in zip(after, before, strict=True))
     action = actor(sample.select(*spec.obs_keys))["action"]

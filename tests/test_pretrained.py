@@ -14,8 +14,9 @@ from activeloc.env import ActiveLocalizationEnv
 from activeloc.evaluate import EvalConfig, evaluate
 
 NAMES = pretrained.names()
-# The static Table I cells whose distilled actors ship (sensor x m).
-DISTILLED = [f"distill-{s}-m{m}" for s in ("bearing", "range") for m in (2, 4, 8)]
+# The static Table I cells whose distilled and TD3 multimodal actors ship (sensor x m).
+CELLS = [f"{s}-m{m}" for s in ("bearing", "range") for m in (2, 4, 8)]
+DISTILLED = [f"{kind}-{cell}" for kind in ("distill", "td3-multimodal") for cell in CELLS]
 TRAINING_STATE = ("loss", "optim", "rng", "dataset", "history", "exploration", "anchor")
 
 
@@ -27,7 +28,7 @@ def _env(record: dict, batch: int = 3, **over) -> ActiveLocalizationEnv:
     )
 
 
-def test_the_distilled_static_cells_ship():
+def test_the_distilled_and_td3_static_cells_ship():
     assert set(DISTILLED) <= set(NAMES), f"missing: {sorted(set(DISTILLED) - set(NAMES))}"
     assert all(pretrained.path(n).stat().st_size < 1_000_000 for n in NAMES)
 
