@@ -1,6 +1,6 @@
 """TD3 on the belief image: the paper's "TD3 image" policy.
 
-    python recipes/td3_image.py                                   # CPU default
+    python recipes/td3_image.py                                   # CPU default, 8-10 minutes
     python recipes/td3_image.py env.num_targets=4 env.sensor=range collector.total_frames=50000
     python recipes/td3_image.py --config-name config_image_paper  # ResNet-34, 200 x 200 (GPU)
     python recipes/td3_image.py resume=runs/td3_image-.../checkpoints/last.pt
