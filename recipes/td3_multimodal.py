@@ -1,6 +1,6 @@
 """TD3 on the paper's multimodal vector: the "TD3 multimodal" policy.
 
-    python recipes/td3_multimodal.py                                   # CPU default, 5-7 minutes
+    python recipes/td3_multimodal.py                                   # CPU default, 3-4 minutes
     python recipes/td3_multimodal.py env.num_targets=4 env.sensor=range collector.total_frames=90000
     python recipes/td3_multimodal.py --config-name config_multimodal_paper  # 200 x 200 (GPU)
     python recipes/td3_multimodal.py resume=runs/td3_multimodal-.../checkpoints/last.pt
