@@ -9,6 +9,7 @@ TOY = [
     "env.num_envs=2",
     "collector.frames_per_batch=20",
     "optim.batch_size=8",
+    "optim.utd_ratio=0.5",
     "model.hidden=[16,16]",
     "replay_buffer.size=1000",
 ]
