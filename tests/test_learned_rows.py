@@ -67,3 +67,19 @@ def test_a_row_is_trained_scored_refused_again_and_rescored(tmp_path):
 def test_too_few_arguments_print_the_usage():
     out = rows(ROOT, "distill", "tiny_row")
     assert out.returncode == 2 and out.stderr.startswith("usage: bash benchmarks/learned_rows.sh")
+
+
+@pytest.mark.slow
+def test_the_default_row_is_named_after_the_recipe_and_out_moves_it(tmp_path):
+    shutil.copytree(ROOT / "recipes", tmp_path / "recipes")
+    moved = tmp_path / "elsewhere"
+    done = rows(tmp_path, "distill", "default", "3", "--", *TINY, OUT=str(moved))
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert (tmp_path / "runs" / "learned" / "distill_s3" / "checkpoints" / "last.pt").exists()
+    assert (
+        json.loads((moved / "distill_s3.json").read_text())[0]["config"]["policy"] == "checkpoint"
+    )
+    assert (
+        (moved / "distill_s3.log").read_text().splitlines()[-1].startswith("training wall-clock: ")
+    )
+    assert not (tmp_path / "docs" / "data" / "learned").exists()
