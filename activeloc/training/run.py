@@ -42,15 +42,13 @@ def start_run(cfg: DictConfig, recipe: str, obs: str, algorithm: str = "td3"):
     Returns ``(cfg, resumed, device, run_dir, logger)``; ``cfg`` is the resumed run's config
     when ``cfg.resume`` names a checkpoint (``resumed`` its state, else None).
     """
-    # The command line's, not the resumed checkpoint's: a run-control choice of this start.
-    overwrite = check_bool(cfg, "overwrite")
-    cfg, resumed = resume_config(cfg)
+    cfg, resumed = resume_config(cfg)  # keeps the command line's overwrite (run control)
     validate_config(cfg, obs=obs, algorithm=algorithm)
     device = resolve_device(cfg.device)
     if cfg.num_threads:
         torch.set_num_threads(cfg.num_threads)
     torch.manual_seed(cfg.seed)
-    run_dir = make_run_dir(cfg, recipe, overwrite=overwrite)
+    run_dir = make_run_dir(cfg, recipe)
     return cfg, resumed, device, run_dir, make_logger(cfg, run_dir, resumed)
 
 
@@ -89,19 +87,18 @@ LOCK_FILE = ".lock"
 _held: dict[Path, object] = {}  # resolved run folder -> the open, locked LOCK_FILE of this process
 
 
-def make_run_dir(cfg: DictConfig, recipe: str, overwrite: bool | None = None) -> Path:
+def make_run_dir(cfg: DictConfig, recipe: str) -> Path:
     """``cfg.run_dir`` or a new ``runs/<recipe>-<YYYYmmdd-HHMMSS>``, locked for this run and
     created with its sub-folders.
 
     A ``run_dir`` that already holds files is refused (:class:`ConfigError`, before anything is
-    written) unless the run resumes from that folder's own checkpoint, or ``overwrite`` (default
-    ``cfg.overwrite``) is true, which deletes the previous run's :data:`RUN_OUTPUTS` first. A
+    written) unless the run resumes from that folder's own checkpoint, or ``cfg.overwrite`` is
+    true, which deletes the previous run's :data:`RUN_OUTPUTS` first. A
     folder that another live run holds is refused in every case: the run holds an OS lock on
     ``<run_dir>/.lock`` until :func:`finish_run` (or :func:`release_run_dir`, or the end of its
     process, a crash included), so the lock file a killed run leaves blocks nothing.
     """
-    if overwrite is None:
-        overwrite = check_bool(cfg, "overwrite")
+    overwrite = check_bool(cfg, "overwrite")
     if not cfg.run_dir:
         run_dir = _locked(_new_run_dir(recipe), reuse=True)
     else:
