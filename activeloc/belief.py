@@ -41,6 +41,7 @@ __all__ = [
     "KernelConfig",
     "measurement_step",
     "make_measurement_step",
+    "BELIEF_KERNELS",
 ]
 
 # Beliefs that exp() underflows to zero come back from the linear-space blur as zeros; log(0) is
@@ -327,41 +328,56 @@ def measurement_step(
     return _run_chunks(_measure_chunk, None, config, log_belief, robot, z, need_image_mean, out)
 
 
-def make_measurement_step(config: KernelConfig, compile: bool | str = False):
+BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
+# Belief cells (B m G^2) from which "auto" picks the C++ kernel on the CPU; measured with
+# benchmarks/env_throughput.py --kernel-sizes (the kernel was faster at every size tried).
+AUTO_CPP_CELLS = 0
+
+
+def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: int | None = None):
     """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
     need_image_mean=False, out=None)`` with the same returns.
 
-    ``compile=False``: the torch step above. ``compile=True``: on the CPU, the C++ kernel of
-    :mod:`activeloc.belief_cpu` (field, update, max-normalize, argmax and image in two passes
-    over each target's plane) for the sensors it implements (:func:`_kernel_kinds`: bearing and
-    range), else ``torch.compile``d kernels per chunk of a few envs; on other devices one
-    ``torch.compile``d kernel for the whole batch (one launch; memory bandwidth is the bound).
-    ``compile="auto"``: the C++ kernel where it serves the sensor on the CPU, else the torch
-    step. Results agree with the torch step within rounding (the bearing field of the compiled
-    paths is :func:`~activeloc.sensors.poly_atan2`). Falls back to the torch step, with a
-    warning, where compiling is unavailable or fails at the first call.
+    ``kernel`` picks how the step runs:
+
+    * ``"torch"``: the torch step above (any device, any sensor).
+    * ``"cpp"``: the C++ op of :mod:`activeloc.belief_cpu` (CPU, the bearing and range sensors:
+      :func:`_kernel_kinds`); one read of the belief and one write of the output per step.
+      Raises :class:`~activeloc.belief_cpu.BuildError` if it cannot be built here.
+    * ``"compile"``: ``torch.compile``d kernels, per chunk of a few envs on the CPU, one for the
+      whole batch on other devices (one launch; memory bandwidth is the bound). Falls back to
+      the torch step, with a warning, where compiling fails at the first call.
+    * ``"auto"``: on the CPU the C++ op where it serves the sensor and the batch has at least
+      :data:`AUTO_CPP_CELLS` belief cells (``cells``), else the torch step. If the op cannot be
+      built, a warning (once per process) and the torch step.
+
+    Results agree with the torch step within rounding (the bearing field of the C++ and compiled
+    paths is :func:`~activeloc.sensors.poly_atan2`).
     """
+    if kernel not in BELIEF_KERNELS:
+        raise ValueError(f"belief_kernel must be one of {list(BELIEF_KERNELS)}, got {kernel!r}")
     eager = functools.partial(measurement_step, config)
     cpu = torch.device(config.centers.device).type == "cpu"
-    kernel = cpu and _kernel_kinds(config.sensor) is not None
-    if compile == "auto":
-        compile = kernel
-    elif not isinstance(compile, bool):
-        raise ValueError(f"compile must be True, False or 'auto', got {compile!r}")
-    if not compile:
-        return eager
-    try:
-        if kernel:
-            from activeloc import belief_cpu
+    serves = cpu and _kernel_kinds(config.sensor) is not None
+    if kernel == "auto":
+        from activeloc import belief_cpu
 
-            belief_cpu.cpu_kernel()  # build (or load) now, so that a failure falls back here
-            fn = functools.partial(_run_cpu_kernel, config)
-        else:
-            fn = _inductor_step(config, cpu)
-    except Exception as err:  # no compiler on this platform
-        warnings.warn(f"compiling the belief kernel failed ({err}); using eager mode", stacklevel=2)
-        return eager
-    state = {"fn": fn}
+        big = cells is None or cells >= AUTO_CPP_CELLS
+        kernel = "cpp" if serves and big and belief_cpu.available() else "torch"
+    if kernel == "torch":
+        return _named(eager, "torch")
+    if kernel == "cpp":
+        if not serves:
+            where = "a CPU env" if not cpu else f"the sensor {type(config.sensor).__name__}"
+            raise ValueError(
+                f"belief_kernel='cpp' serves the bearing and range sensors on the CPU, not "
+                f"{where}; use 'torch' or 'compile'"
+            )
+        from activeloc import belief_cpu
+
+        belief_cpu.load()
+        return _named(functools.partial(_run_cpu_kernel, config), "cpp")
+    state = {"fn": _inductor_step(config, cpu)}
 
     def step(log_belief, robot, z, need_image_mean=False, out=None):
         try:
@@ -369,10 +385,17 @@ def make_measurement_step(config: KernelConfig, compile: bool | str = False):
         except Exception as err:  # e.g. no C++ compiler for inductor at first call
             if state["fn"] is eager:
                 raise
-            warnings.warn(f"torch.compile failed ({err}); using eager mode", stacklevel=2)
+            warnings.warn(f"torch.compile failed ({err}); using the torch step", stacklevel=2)
             state["fn"] = eager
+            step.kernel = "torch"
             return eager(log_belief, robot, z, need_image_mean, out)
 
+    return _named(step, "compile")
+
+
+def _named(step, kernel: str):
+    """``step`` with the name of the kernel it runs as ``step.kernel``."""
+    step.kernel = kernel
     return step
 
 
@@ -612,9 +635,7 @@ def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean, out=None):
     n, m = lb.shape[0], lb.shape[1]
     new, est, img = _chunk_outputs(lb, need_image_mean, out)
     cells = torch.empty((n, m, 2), dtype=torch.int64)
-    belief_cpu.measure(
-        lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds, need_image_mean
-    )
+    belief_cpu.measure(lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds)
     if config.estimator == "argmax":
         est = _cell_centres(cells[..., 0], cells[..., 1], config.area_size / lb.shape[-1], lb.dtype)
     else:

@@ -50,9 +50,6 @@ AUTHORS_MOVING_CONVENTIONS = {"target_motion_variance": 0.01, "error_reference":
 # Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
 # temporaries; used to refuse grids that cannot fit before anything is allocated.
 _WORKING_COPIES = 3
-# Belief cells (B m G^2) from which a CPU env uses the C++ belief kernel by default: 27 envs at
-# m = 4, G = 200. Smaller envs (all the tests' tiny ones) keep the eager torch step.
-_AUTO_KERNEL_CELLS = 1 << 22
 
 
 @dataclass(frozen=True)
@@ -187,10 +184,12 @@ class ActiveLocalizationEnv(EnvBase):
         print(td["next", "localization_error"][:, -1].mean())
 
     Args: the fields of :class:`EnvParams` as keywords, plus ``batch_size`` (default ``()``),
-    ``device``, ``seed`` and ``compile`` (compiled belief kernels, see :meth:`compile`; falls
-    back to eager with a warning where compiling is unavailable). Without ``compile``, a CPU env
-    with at least 2**22 belief cells (B m G^2) uses the C++ CPU kernel when it serves the
-    sensor, smaller ones the eager torch step; :meth:`eager` forces the torch step.
+    ``device``, ``seed`` and ``belief_kernel``, how the belief step runs (the same results
+    within float rounding): ``"auto"`` (default: the C++ kernel on the CPU for the bearing and
+    range sensors, else the torch step), ``"cpp"``, ``"torch"`` or ``"compile"``
+    (``torch.compile``d kernels); see :func:`activeloc.belief.make_measurement_step`.
+    :attr:`belief_kernel` says which one runs. TorchRL's own ``compile=`` (which compiles
+    ``step_and_maybe_reset``) and :meth:`eager` work as in any TorchRL env.
     """
 
     _param_names = tuple(f.name for f in fields(EnvParams))
@@ -203,7 +202,7 @@ class ActiveLocalizationEnv(EnvBase):
         batch_size=(),
         device="cpu",
         seed: int | None = None,
-        compile: bool = False,
+        belief_kernel: str = "auto",
         **kwargs,
     ):
         unknown = set(kwargs) - set(self._param_names)
@@ -225,43 +224,21 @@ class ActiveLocalizationEnv(EnvBase):
         self._kernel = B.KernelConfig(
             self.sensor, p.sigma, p.area_size, p.grid_size, p.estimator, device=self.device
         )
-        self._measure_fn = B.make_measurement_step(self._kernel, compile=self._default_compile())
+        cells = math.prod(batch_size) * p.num_targets * p.grid_size**2
+        self._measure_fn = B.make_measurement_step(self._kernel, belief_kernel, cells)
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.
         self._belief_pool = BufferPool(size=3)
-        if compile:  # direct __init__ calls only: TorchRL routes compile= to .compile()
-            self.compile()
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
 
-    def compile(self, **kwargs):
-        """Use a ``torch.compile``d belief kernel; ``compile=True`` in the constructor lands here.
-
-        TorchRL's env metaclass takes the constructor's ``compile=`` for itself and calls this
-        method after ``__init__`` (TorchRL's own version would compile the whole
-        ``step_and_maybe_reset`` and leave ``step`` eager). Here the belief step is compiled
-        (see :func:`activeloc.belief.make_measurement_step`): on the CPU the C++ kernel for the
-        bearing and range sensors, else ``torch.compile``d kernels. Returns ``self``;
-        :meth:`eager` undoes it.
-        """
-        if kwargs:
-            raise TypeError(f"compile() takes no options in this env, got {sorted(kwargs)}")
-        self._measure_fn = B.make_measurement_step(self._kernel, compile=True)
-        return self
-
-    def eager(self):
-        """Use the eager torch belief kernel; returns ``self``."""
-        self._measure_fn = B.make_measurement_step(self._kernel)
-        return super().eager()
-
-    def _default_compile(self):
-        # The C++ CPU kernel costs no per-env compile (built once per machine, ~1 s), so it is
-        # the default where the beliefs are large enough for the step's speed to matter.
-        p = self.params
-        cells = math.prod(self.batch_size) * p.num_targets * p.grid_size**2
-        return "auto" if cells >= _AUTO_KERNEL_CELLS else False
+    @property
+    def belief_kernel(self) -> str:
+        """The belief step that runs: ``"cpp"``, ``"torch"`` or ``"compile"`` (``"auto"``
+        resolved)."""
+        return self._measure_fn.kernel
 
     # ----------------------------------------------------------------------------------- set-up
     def _check_memory(self):

@@ -155,10 +155,8 @@ class Ours:
             grid_size=G,
             reward=reward,
             seed=seed,
-            compile=impl == "compiled",
+            belief_kernel=impl,
         )
-        if impl == "eager":
-            self.env.eager()
         self.device, self.B, self.steps = device, B, steps
         self.gen = torch.Generator(device=device).manual_seed(seed)
         self.td = self.env.reset()

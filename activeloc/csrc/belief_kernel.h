@@ -1,0 +1,349 @@
+// The measurement step of the histogram filter on the CPU: the arithmetic, free of torch.
+// belief_step.cpp wraps measure_env as the torch op activeloc::measure.
+//
+// For every env of the batch and every target i, with the field f (the sensor's noiseless
+// reading of each cell from the robot) and the reading z_i:
+//
+//   u = log_belief + scale * residual(f, z_i)^2        (scale = -1 / (2 sigma^2))
+//   out = u - max(u)                                    (max-normalized log belief)
+//   cell = first maximal cell, row-major                (the argmax estimate)
+//   image = sum_i exp(out_i);  image_mean = mean(image) / max(image)   (when asked)
+//
+// Memory traffic is one read of log_belief and one write of out, streamed (non-temporal stores
+// where the CPU has them, so the output's cache lines are never read). Each env runs in two
+// sweeps over its rows:
+//
+//   A. per row: the field row (in L1, shared by the targets), then u of every target into a
+//      per-thread scratch copy of the env (m G^2 floats, which stays in L2 / L3), and the row's
+//      maximum;
+//   B. per row: for every target u - max streamed to out, and exp of it added into the image
+//      row (in L1), for rows whose maximum is within log(float32 tiny) of the plane's (every
+//      other cell's exp is below the float32 normal range); the image row's sum and maximum.
+//
+// exp is a degree-6 polynomial after the reduction by powers of two (within 2 ulp of torch.exp
+// on [-87, 0]) and atan2 the polynomial of activeloc.sensors.poly_atan2 (coefficients passed in
+// by the build as ATAN_C0 .. ATAN_C7), both written so that the compiler vectorizes the loops.
+
+#pragma once
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
+
+namespace activeloc {
+
+
+constexpr float kFloor = -87.0f;  // ceil(log(float32 tiny)), the torch path's clamp
+constexpr int64_t kBlock = 16;    // rows per block of sweep B (16 G floats: whole cache lines)
+
+// Finite math for the two reductions only (the running maxima become vector max); on the other
+// loops the attribute would drop -fno-math-errno, and sqrt would stop them vectorizing.
+#define ACTIVELOC_FINITE __attribute__((optimize("finite-math-only", "no-signed-zeros")))
+
+inline float exp_nonpos(float x) {
+  // x in [-87, 0]: x = k ln2 + r with |r| <= ln2 / 2, exp(x) = 2^k exp(r). The truncation of a
+  // negative number rounds up, so k = ceil(x / ln2 - 1/2), the nearest integer.
+  x = x < kFloor ? kFloor : x;
+  const int k = static_cast<int>(x * 1.44269504088896341f - 0.5f);
+  const float kf = static_cast<float>(k);
+  float r = x - kf * 0.693145751953125f;  // ln2 in two parts (Cody and Waite)
+  r = r - kf * 1.428606765330187e-06f;
+  float p = 1.3888889e-3f;  // Taylor to r^6: relative error below 2e-7 on |r| <= ln2 / 2
+  p = p * r + 8.3333333e-3f;
+  p = p * r + 4.1666667e-2f;
+  p = p * r + 1.6666667e-1f;
+  p = p * r + 0.5f;
+  p = p * r + 1.0f;
+  p = p * r + 1.0f;
+  return p * __builtin_bit_cast(float, (k + 127) << 23);
+}
+
+// The field of one row: atan2 (kind 1, the polynomial) or hypot (kind 2) of (dy, xs[c] - px).
+void field_row_generic(float* __restrict out, const float* __restrict xs, float dy, float px,
+                       int64_t n, int64_t kind) {
+  if (kind == 2) {
+    for (int64_t c = 0; c < n; ++c) {
+      const float dx = xs[c] - px;
+      out[c] = std::sqrt(dx * dx + dy * dy);
+    }
+    return;
+  }
+  const float ay = dy < 0.0f ? -dy : dy;
+  for (int64_t c = 0; c < n; ++c) {
+    const float dx = xs[c] - px;
+    const float ax = dx < 0.0f ? -dx : dx;
+    const float big = ax > ay ? ax : ay;
+    const float small = ax > ay ? ay : ax;
+    const float t = small / (big > 0.0f ? big : 1.0f);
+    const float q = t * t;
+    float p = ATAN_C7;
+    p = p * q + ATAN_C6;
+    p = p * q + ATAN_C5;
+    p = p * q + ATAN_C4;
+    p = p * q + ATAN_C3;
+    p = p * q + ATAN_C2;
+    p = p * q + ATAN_C1;
+    p = p * q + ATAN_C0;
+    p = p * t;
+    p = ay > ax ? 1.5707963267948966f - p : p;
+    p = dx < 0.0f ? 3.141592653589793f - p : p;
+    out[c] = dy < 0.0f ? -p : p;
+  }
+}
+
+// u = lb + s * residual(f, z)^2 into dst; returns the row's maximum.
+template <bool Periodic>
+ACTIVELOC_FINITE float update_row(float* __restrict dst, const float* __restrict lb,
+                                  const float* __restrict f, float z, float s, int64_t n) {
+  float top = -std::numeric_limits<float>::max();
+  for (int64_t c = 0; c < n; ++c) {
+    float d = f[c] - z;
+    if (Periodic) {
+      d = d < 0.0f ? -d : d;
+      const float w = 6.283185307179586f - d;  // |residual| = min(|d|, 2 pi - |d|)
+      d = w < d ? w : d;
+    }
+    const float u = lb[c] + s * (d * d);
+    dst[c] = u;
+    top = u > top ? u : top;
+  }
+  return top;
+}
+
+// img += exp(u - peak).
+void exp_add_row_generic(float* __restrict img, const float* __restrict u, float peak,
+                         int64_t n) {
+  for (int64_t c = 0; c < n; ++c) img[c] += exp_nonpos(u[c] - peak);
+}
+
+#if defined(__AVX2__) && defined(__FMA__)
+// The same two loops in AVX2, 8 cells at a time: the atan2's division becomes a reciprocal
+// estimate refined by one Newton step (within 2 ulp of the quotient), and exp is skipped for
+// the 8-cell groups whose every cell is below cut (see measure_env).
+inline __m256 poly_atan_over(__m256 t) {  // atan(t) for t in [0, 1]
+  // Estrin's scheme: the same polynomial as Horner's in a chain of 5 steps instead of 9, so
+  // that the core overlaps more groups of cells (the long chain, not the arithmetic, bounds it).
+  const __m256 q = _mm256_mul_ps(t, t), q2 = _mm256_mul_ps(q, q), q4 = _mm256_mul_ps(q2, q2);
+  const __m256 a = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C1), q, _mm256_set1_ps(ATAN_C0));
+  const __m256 b = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C3), q, _mm256_set1_ps(ATAN_C2));
+  const __m256 c = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C5), q, _mm256_set1_ps(ATAN_C4));
+  const __m256 d = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C7), q, _mm256_set1_ps(ATAN_C6));
+  const __m256 lo = _mm256_fmadd_ps(b, q2, a), hi = _mm256_fmadd_ps(d, q2, c);
+  return _mm256_mul_ps(_mm256_fmadd_ps(hi, q4, lo), t);
+}
+
+inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
+                      int64_t n, int64_t kind) {
+  if (kind != 1 || n < 8) return field_row_generic(out, xs, dy, px, n, kind);
+  const __m256 sign = _mm256_set1_ps(-0.0f);
+  const __m256 ay = _mm256_set1_ps(dy < 0.0f ? -dy : dy), vpx = _mm256_set1_ps(px);
+  const __m256 tiny = _mm256_set1_ps(std::numeric_limits<float>::min());
+  const __m256 half_pi = _mm256_set1_ps(1.5707963267948966f), pi = _mm256_set1_ps(3.141592653589793f);
+  const __m256 flip = dy < 0.0f ? sign : _mm256_setzero_ps();
+  int64_t c = 0;
+  for (;; c += 8) {
+    if (c + 8 > n) c = n - 8;  // the last group overlaps the one before: same values again
+    const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(xs + c), vpx);
+    const __m256 ax = _mm256_andnot_ps(sign, dx);
+    const __m256 big = _mm256_max_ps(_mm256_max_ps(ax, ay), tiny), small = _mm256_min_ps(ax, ay);
+    __m256 r = _mm256_rcp_ps(big);
+    r = _mm256_mul_ps(r, _mm256_fnmadd_ps(big, r, _mm256_set1_ps(2.0f)));
+    __m256 p = poly_atan_over(_mm256_mul_ps(small, r));
+    p = _mm256_blendv_ps(p, _mm256_sub_ps(half_pi, p), _mm256_cmp_ps(ay, ax, _CMP_GT_OQ));
+    p = _mm256_blendv_ps(p, _mm256_sub_ps(pi, p), dx);  // the sign bit of dx picks
+    _mm256_storeu_ps(out + c, _mm256_xor_ps(p, flip));
+    if (c + 8 >= n) break;
+  }
+}
+
+inline __m256 exp8_nonpos(__m256 x) {  // exp_nonpos on 8 lanes, the same steps
+  x = _mm256_max_ps(x, _mm256_set1_ps(kFloor));
+  const __m256 k = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
+                                   _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+  __m256 r = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693145751953125f), x);
+  r = _mm256_fnmadd_ps(k, _mm256_set1_ps(1.428606765330187e-06f), r);
+  // 1 + r + r^2/2 + ... + r^6/720 by Estrin's scheme (see poly_atan_over)
+  const __m256 r2 = _mm256_mul_ps(r, r), r4 = _mm256_mul_ps(r2, r2);
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 a = _mm256_add_ps(one, r);
+  const __m256 b = _mm256_fmadd_ps(_mm256_set1_ps(1.6666667e-1f), r, _mm256_set1_ps(0.5f));
+  const __m256 c = _mm256_fmadd_ps(_mm256_set1_ps(8.3333333e-3f), r, _mm256_set1_ps(4.1666667e-2f));
+  const __m256 hi = _mm256_fmadd_ps(_mm256_set1_ps(1.3888889e-3f), r2, c);
+  const __m256 p = _mm256_fmadd_ps(hi, r4, _mm256_fmadd_ps(b, r2, a));
+  const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(k), _mm256_set1_epi32(127)), 23);
+  return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
+}
+
+inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float cut,
+                        int64_t n) {
+  const __m256 vp = _mm256_set1_ps(peak), floor = _mm256_set1_ps(cut);
+  // First the first and last 8-cell group with a cell at or above cut (without a branch: a
+  // branch per group mispredicts at every edge of the belief's support), then exp over them.
+  int64_t lo = n, hi = -8, c = 0;
+  for (; c + 8 <= n; c += 8) {
+    const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + c), vp);
+    const bool any = _mm256_movemask_ps(_mm256_cmp_ps(v, floor, _CMP_GE_OQ)) != 0;
+    hi = any ? c : hi;
+    lo = any && lo == n ? c : lo;
+  }
+  for (int64_t g = lo; g <= hi; g += 8) {
+    const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + g), vp);
+    _mm256_storeu_ps(img + g, _mm256_add_ps(_mm256_loadu_ps(img + g), exp8_nonpos(v)));
+  }
+  if (c < n) exp_add_row_generic(img + c, u + c, peak, n - c);
+}
+#else
+inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
+                      int64_t n, int64_t kind) {
+  field_row_generic(out, xs, dy, px, n, kind);
+}
+
+inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float,
+                        int64_t n) {
+  exp_add_row_generic(img, u, peak, n);
+}
+#endif
+
+// The sum (in double) and, into *top, the maximum of n non-negative floats.
+ACTIVELOC_FINITE double sum_and_max(const float* __restrict x, int64_t n, float* top) {
+  double total = 0.0;
+  float high = 0.0f;
+#pragma omp simd reduction(+ : total) reduction(max : high)
+  for (int64_t c = 0; c < n; ++c) {
+    total += x[c];
+    high = x[c] > high ? x[c] : high;
+  }
+  *top = high;
+  return total;
+}
+
+// dst = src - shift over n floats, with non-temporal stores where the CPU has them: the
+// output is written once and read by nobody in this step, so its lines need not be fetched.
+inline void stream_shift(float* __restrict dst, const float* __restrict src, float shift,
+                         int64_t n) {
+#if defined(__AVX__)
+  int64_t c = 0;
+  while (c < n && (reinterpret_cast<uintptr_t>(dst + c) & 31) != 0) {
+    dst[c] = src[c] - shift;
+    ++c;
+  }
+  const __m256 vs = _mm256_set1_ps(shift);
+  for (; c + 8 <= n; c += 8) _mm256_stream_ps(dst + c, _mm256_sub_ps(_mm256_loadu_ps(src + c), vs));
+  for (; c < n; ++c) dst[c] = src[c] - shift;
+#else
+  for (int64_t c = 0; c < n; ++c) dst[c] = src[c] - shift;
+#endif
+}
+
+inline void stream_fence() {
+#if defined(__AVX__)
+  _mm_sfence();  // the streamed stores are visible before the op returns
+#endif
+}
+
+// One env's inputs and outputs: log_belief and out (m, G, G), robot (2,), z (m,), cells
+// (m, 2), image_mean (a float, or null when the image is not wanted).
+struct Env {
+  const float* lb;
+  const float* robot;
+  const float* z;
+  float* out;
+  int64_t* cells;
+  float* image_mean;
+};
+
+struct Problem {
+  const float* xs;  // cell centres along either axis (G,)
+  int64_t m, G;
+  float s;  // -1 / (2 sigma^2)
+  int64_t kind;  // 1 bearing, 2 range
+  bool periodic;
+};
+
+// Per-thread working memory: u (m G^2) and the row maxima (m G), the peaks (m), the field row,
+// and a block of rows for the image and the streamed stores.
+struct Scratch {
+  std::vector<float> u, rowmax, peak, field, img;
+};
+
+inline Scratch& scratch_for(int64_t m, int64_t G) {
+  thread_local Scratch s;  // one per thread, kept between calls: no allocation per step
+  const size_t cells = static_cast<size_t>(m * G * G);
+  if (s.u.size() < cells) s.u.resize(cells);
+  if (s.rowmax.size() < static_cast<size_t>(m * G)) s.rowmax.resize(m * G);
+  if (s.peak.size() < static_cast<size_t>(m)) s.peak.resize(m);
+  if (s.field.size() < static_cast<size_t>(G)) s.field.resize(G);
+  if (s.img.size() < static_cast<size_t>(kBlock * G)) s.img.resize(kBlock * G);
+  return s;
+}
+
+// The measurement step of one env (see the header comment).
+inline void measure_env(const Problem& p, const Env& e) {
+  Scratch& w = scratch_for(p.m, p.G);
+  const int64_t G = p.G, C = G * G;
+  float* u = w.u.data();
+  float* rowmax = w.rowmax.data();
+  float* field = w.field.data();
+  // A: u and the row maxima.
+  for (int64_t r = 0; r < G; ++r) {
+    field_row(field, p.xs, p.xs[r] - e.robot[1], e.robot[0], G, p.kind);
+    for (int64_t i = 0; i < p.m; ++i) {
+      const int64_t at = i * C + r * G;
+      rowmax[i * G + r] = p.periodic ? update_row<true>(u + at, e.lb + at, field, e.z[i], p.s, G)
+                                     : update_row<false>(u + at, e.lb + at, field, e.z[i], p.s, G);
+    }
+  }
+  // Each target's peak and its first maximal cell (row-major, as torch's argmax).
+  for (int64_t i = 0; i < p.m; ++i) {
+    const float* rm = rowmax + i * G;
+    float top = -std::numeric_limits<float>::infinity();
+    for (int64_t r = 0; r < G; ++r) top = rm[r] > top ? rm[r] : top;
+    w.peak[i] = top;
+    int64_t row = 0;
+    while (row < G - 1 && !(rm[row] == top)) ++row;
+    const float* line = u + i * C + row * G;
+    int64_t col = 0;
+    while (col < G - 1 && !(line[col] == top)) ++col;
+    e.cells[2 * i] = row;
+    e.cells[2 * i + 1] = col;
+  }
+  // B: kBlock rows at a time, the normalized belief streamed out, one burst per target
+  // (interleaving the streamed stores with the loads of u was twice as slow on the project's
+  // AMD EPYC), and the block's image, in L1, summed.
+  // The image leaves out the cells below cut: together (m G^2 of them at most, each < e^cut)
+  // they hold less than 2^-24 of the image's sum, which is >= 1 (every peak cell is e^0): less
+  // than the float32 rounding of the sum. Whole rows and 8-cell groups are skipped.
+  const float cut = std::max(kFloor, std::log(std::ldexp(1.0f, -24) / static_cast<float>(p.m * C)));
+  double total = 0.0;
+  float brightest = 0.0f;
+  float* img = w.img.data();
+  for (int64_t r0 = 0; r0 < G; r0 += kBlock) {
+    const int64_t rows = std::min(kBlock, G - r0), span = rows * G;
+    if (e.image_mean != nullptr) std::fill(img, img + span, 0.0f);
+    for (int64_t i = 0; i < p.m; ++i) {
+      const int64_t at = i * C + r0 * G;
+      const float peak = w.peak[i];
+      if (e.image_mean != nullptr)
+        for (int64_t r = 0; r < rows; ++r)
+          if (rowmax[i * G + r0 + r] - peak >= cut)
+            exp_add_row(img + r * G, u + at + r * G, peak, cut, G);
+      stream_shift(e.out + at, u + at, peak, span);
+    }
+    if (e.image_mean != nullptr) {
+      float top = 0.0f;
+      total += sum_and_max(img, span, &top);
+      brightest = top > brightest ? top : brightest;
+    }
+  }
+  if (e.image_mean != nullptr)
+    *e.image_mean = static_cast<float>(total / static_cast<double>(C) / brightest);
+}
+
+}  // namespace activeloc
