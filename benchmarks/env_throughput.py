@@ -1,24 +1,54 @@
-"""Env throughput: env-steps/s of ActiveLocalizationEnv next to three references from the same run.
+"""Env throughput: env-steps/s of ActiveLocalizationEnv next to four references from the same run.
 
-Every row times the full ``env.step`` through TorchRL (move, measure, belief update, estimate,
-error, reward, tensordict bookkeeping) on a random heading per env, after a reset and a warm-up,
-for ``B`` batched envs. The references, measured interleaved with our rows:
+Every row of ours times the full ``env.step`` through TorchRL (move, measure, belief update,
+estimate, error, reward, tensordict bookkeeping) on a random heading per env, after a reset and a
+warm-up, for ``B`` batched envs, with the belief step chosen by ``--impl`` (the env's
+``belief_kernel``): ``auto`` (the env's default), ``cpp`` (the C++ kernel, CPU only), ``torch``
+(the torch step) or ``compile`` (``torch.compile``d kernels). The ``impl`` cell names the kernel
+that ran (``env.belief_kernel``) after an arrow where it differs: ``auto->cpp``, or
+``compile->torch`` where compiling failed and the env fell back to the torch step.
+
+The references, measured interleaved with our rows:
 
 * ``authors`` (the headline reference): the authors' per-step work for one env written in torch
   (:class:`AuthorsStep`): one atan2 / hypot field of the grid per step, then per target the exp
   likelihood, the multiply into a linear histogram, the max-normalize and the argmax.
 * ``numpy``: one env in plain NumPy with a field per target (:class:`NumpyEnv`), slower.
-* ``floor``: ``x.add_(1)`` over a tensor of the belief's size (B, m, G, G) on the same device:
-  one read and one write of the belief, the least memory traffic an env step can have.
+* ``floor``: ``x.add_(1)`` in place over a tensor of the belief's size (B, m, G, G) on the same
+  device: one read and one write of the belief, the least memory traffic an env step can have.
+* ``copy``: ``torch.add(x, 1.0, out=y)`` into a preallocated ``y`` of the same size: the least an
+  out-of-place step (a new belief from the old one, as the env's step) can do. On the CPU a
+  normal store into ``y`` first reads its cache lines, so ``copy`` is slower than ``floor``
+  (about 1.6x at B = 256, m = 4, G = 200); a kernel with streaming stores can beat it. Of
+  ``torch.add(..., out=y)`` and ``y.copy_(x)``, measured once at that size on one core of a
+  2-core AMD EPYC, the add was the faster (18-20 ms against 19-22 ms a pass; ``copy_`` is the
+  faster one on small, cache-resident tensors).
 
-``x authors`` / ``x numpy`` are this row's env-steps/s over the reference's, ``/ floor`` over the
-floor's. Medians over ``--repeats`` rounds that interleave every variant of a configuration, so
-that the ratios come from the same moments of a noisy, shared machine. ``first call`` is the
-wall time of the first step after reset.
+Columns: ``steps/s`` is env-steps per second (B x steps / wall time; one env for ``authors`` and
+``numpy``), ``x authors`` / ``x numpy`` are a row's steps/s over the reference's, ``/ floor`` and
+``/ copy`` over the floor's and the copy's (rows on the same device, same B), ``first (s)`` the
+wall time of the first step after reset, ``spread`` (max - min) / median over the repeats. Medians
+over ``--repeats`` rounds, each of which runs every variant of a configuration once, so that the
+ratios come from the same moments of a noisy, shared machine.
 
-    python benchmarks/env_throughput.py --quick            # the headline case only
-    python benchmarks/env_throughput.py                    # the full grid (tens of minutes)
-    python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --impl eager
+The 1-minute load average and the core count are printed at the start and at the end of the run.
+After the table, the headline: for the headline case (:data:`HEADLINE`: cpu, bearing, m = 4,
+B = 256, G = 200) one line per reward with the ``auto`` row's ``x authors``, ``/ floor`` and
+``/ copy``. It is not printed when the load at the start or at the end exceeds the core count (a
+line says so instead): under load the reference's many small ops slow down more than the env's
+streaming passes, and a ratio measured at load 10 on 2 cores read 3x too high.
+
+``--threads-list 1 2`` runs the whole table once per torch thread count, in one process.
+``--kernel-sizes`` instead times ``belief_kernel="cpp"`` against ``"torch"`` on the CPU (bearing
+and range, m in {2, 4}, G in {32, 64, 200}, B in {1, 8, 32, 256}), interleaved, and prints the
+belief cells (B m G^2), both rates, their ratio and the smallest number of cells from which the
+C++ kernel was faster at every larger size tried: where ``auto`` should switch to it.
+
+    python benchmarks/env_throughput.py --quick                # the headline case only
+    python benchmarks/env_throughput.py --quick --threads-list 1 2
+    python benchmarks/env_throughput.py                        # the full grid (tens of minutes)
+    python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --impl cpp torch
+    python benchmarks/env_throughput.py --kernel-sizes --threads 1   # about 1-3 minutes
 """
 
 from __future__ import annotations
@@ -28,15 +58,32 @@ import math
 import os
 import platform
 import statistics
+import sys
 import time
 
 import numpy as np
 import torch
 
 from activeloc import ActiveLocalizationEnv
+from activeloc.belief import AUTO_CPP_CELLS
 
-HEADLINE = {"device": "cpu", "sensor": "bearing", "m": 4, "B": 256}
+HEADLINE = {"device": "cpu", "sensor": "bearing", "m": 4, "B": 256, "G": 200}
+IMPLS = ("auto", "cpp", "torch", "compile")
 AREA, STEP, SIGMA = 20.0, 0.5, {"bearing": 0.2, "range": 1.0}
+# --kernel-sizes: the sizes tried (every combination up to KERNEL_MAX_CELLS belief cells).
+KERNEL_SIZES = {
+    "sensor": ("bearing", "range"),
+    "m": (2, 4),
+    "G": (32, 64, 200),
+    "B": (1, 8, 32, 256),
+}
+KERNEL_MAX_CELLS = 2**26
+KERNEL_REPEATS = 3
+
+
+def _load() -> float:
+    """The 1-minute load average of the machine (``os.getloadavg``)."""
+    return os.getloadavg()[0]
 
 
 class NumpyEnv:
@@ -221,21 +268,44 @@ class Floor:
         self.x.add_(1.0)
         self.first_call = None
 
+    def _pass(self):
+        self.x.add_(1.0)
+
     def measure(self) -> float:
         _sync(self.device)
         start = time.perf_counter()
         for _ in range(self.steps):
-            self.x.add_(1.0)
+            self._pass()
         _sync(self.device)
         return self.B * self.steps / (time.perf_counter() - start)
+
+
+class Copy(Floor):
+    """Out-of-place add of the belief-sized tensor into a preallocated one: one read, one write
+    of a second tensor, the least an out-of-place step can do."""
+
+    def __init__(self, device, m, B, G, steps):
+        self.y = torch.zeros((B, m, G, G), device=device)
+        super().__init__(device, m, B, G, steps)
+        self._pass()
+
+    def _pass(self):
+        torch.add(self.x, 1.0, out=self.y)
+
+
+def _impl_label(impl: str, ran: str) -> str:
+    return impl if ran == impl else f"{impl}->{ran}"
 
 
 def run_config(args, device, sensor, m, B, rewards, refs):
     """All variants of one (device, sensor, m, B) and the references, interleaved -> rows."""
     variants = dict(refs)
     variants[("floor", "-")] = Floor(device, m, B, args.grid, args.steps)
+    variants[("copy", "-")] = Copy(device, m, B, args.grid, args.steps)
     for reward in rewards:
         for impl in args.impls:
+            if impl == "cpp" and device != "cpu":
+                continue  # the C++ kernel serves CPU envs only
             torch._dynamo.reset()  # compile time and recompile limits per configuration
             variants[(impl, reward)] = Ours(
                 device, sensor, m, B, args.grid, reward, impl, args.steps
@@ -255,12 +325,15 @@ def run_config(args, device, sensor, m, B, rewards, refs):
                 sensor=sensor,
                 m=m,
                 B=1 if ref else B,
+                G=args.grid,
                 reward=reward,
-                impl=impl,
+                impl=_impl_label(impl, v.env.belief_kernel) if isinstance(v, Ours) else impl,
+                variant=impl,
                 rate=rate,
                 x_authors=rate / med[("authors", "-")],
                 x_numpy=rate / med[("numpy", "belief")],
                 x_floor=None if ref else rate / med[("floor", "-")],
+                x_copy=None if ref else rate / med[("copy", "-")],
                 first=v.first_call,
                 spread=(max(rates[(impl, reward)]) - min(rates[(impl, reward)])) / rate,
             )
@@ -274,16 +347,22 @@ COLUMNS = (
     ("m", 2, "{}"),
     ("B", 5, "{}"),
     ("reward", 6, "{}"),
-    ("impl", 8, "{}"),
+    ("impl", 14, "{}"),
     ("rate", 9, "{:,.0f}"),
     ("x_authors", 9, "{:.1f}"),
     ("x_numpy", 8, "{:.1f}"),
     ("x_floor", 8, "{:.3f}"),
+    ("x_copy", 7, "{:.3f}"),
     ("first", 9, "{:.2f}"),
     ("spread", 6, "{:.0%}"),
 )
 HEADER = dict(
-    rate="steps/s", x_authors="x authors", x_numpy="x numpy", x_floor="/ floor", first="first (s)"
+    rate="steps/s",
+    x_authors="x authors",
+    x_numpy="x numpy",
+    x_floor="/ floor",
+    x_copy="/ copy",
+    first="first (s)",
 )
 
 
@@ -300,7 +379,159 @@ def print_header():
     print_row({name: HEADER.get(name, name) for name, _, _ in COLUMNS}, header=True)
 
 
-def parse_args():
+def _print_load(when: str, load: float):
+    print(f"load at {when}: {load:.2f} (1-minute average), {os.cpu_count()} cores", flush=True)
+
+
+def _is_headline(row: dict) -> bool:
+    return all(row[k] == v for k, v in HEADLINE.items())
+
+
+def print_headline(rows: list[dict], loads: tuple[float, float]):
+    """The headline lines (or why there are none) from every table's rows."""
+    case = ", ".join(f"{k} = {v}" if k in ("m", "B", "G") else str(v) for k, v in HEADLINE.items())
+    cores = os.cpu_count() or 1
+    if max(loads) > cores:
+        print(
+            f"headline ({case}) not reported: the load was {loads[0]:.2f} at the start and "
+            f"{loads[1]:.2f} at the end, above the {cores} cores; ratios measured under load "
+            f"are not reported (at load 10 on 2 cores x authors read 3x too high)"
+        )
+        return
+    ours = [r for r in rows if _is_headline(r) and r["variant"] == "auto"]
+    if not ours:
+        print(f"headline ({case}): not run (it needs that case and --impl auto)")
+    for r in ours:
+        print(
+            f"headline ({case}, torch threads {r['threads']}), {r['reward']} reward: "
+            f"{r['impl']} {r['rate']:,.0f} env-steps/s = {r['x_authors']:.1f}x authors, "
+            f"{r['x_floor']:.3f} / floor, {r['x_copy']:.3f} / copy",
+            flush=True,
+        )
+
+
+def run_tables(args) -> list[dict]:
+    """The table, once per thread count; every row (with its ``threads``) in a list."""
+    rows = []
+    for threads in args.threads_list or [args.threads]:
+        if threads:
+            torch.set_num_threads(threads)
+        print(f"torch threads {torch.get_num_threads()}:", flush=True)
+        print_header()
+        for device in args.device:
+            batches = args.batch + ([4096] if device == "cuda" and 4096 not in args.batch else [])
+            for sensor in args.sensor:
+                for m in args.targets:
+                    for B in batches:
+                        refs = {
+                            ("authors", "-"): Reference(
+                                AuthorsStep(m, sensor, args.grid), args.steps, True
+                            ),
+                            ("numpy", "belief"): Reference(
+                                NumpyEnv(m, sensor, args.grid), args.steps
+                            ),
+                        }
+                        case = dict(device=device, sensor=sensor, m=m, B=B, G=args.grid)
+                        rewards = list(args.reward)
+                        if case == HEADLINE and "error" not in rewards:
+                            rewards.append("error")
+                        for row in run_config(args, device, sensor, m, B, rewards, refs):
+                            row["threads"] = torch.get_num_threads()
+                            print_row(row)
+                            rows.append(row)
+    return rows
+
+
+# ------------------------------------------------------------------------------ --kernel-sizes
+def kernel_sizes() -> list[dict]:
+    """The (sensor, m, G, B) that ``--kernel-sizes`` tries, with their belief cells."""
+    sizes = []
+    for sensor in KERNEL_SIZES["sensor"]:
+        for m in KERNEL_SIZES["m"]:
+            for G in KERNEL_SIZES["G"]:
+                for B in KERNEL_SIZES["B"]:
+                    cells = B * m * G * G
+                    if cells <= KERNEL_MAX_CELLS:
+                        sizes.append(dict(sensor=sensor, m=m, G=G, B=B, cells=cells))
+    return sizes
+
+
+def switch_point(results: list[dict]) -> int | None:
+    """The smallest ``cells`` from which ``ratio`` (cpp over torch) is > 1 at every size with at
+    least as many cells; None where the C++ kernel lost at the largest size."""
+    best = None
+    for cells in sorted({r["cells"] for r in results}, reverse=True):
+        if all(r["ratio"] > 1 for r in results if r["cells"] >= cells):
+            best = cells
+        else:
+            break
+    return best
+
+
+def _kernel_steps(cells: int) -> int:
+    # A few steps per repeat: more where a step is short, so that a repeat is not all jitter.
+    return max(3, min(20, 2**22 // cells))
+
+
+KERNEL_COLUMNS = (
+    ("sensor", 7, "{}"),
+    ("m", 2, "{}"),
+    ("G", 4, "{}"),
+    ("B", 4, "{}"),
+    ("cells", 11, "{:,}"),
+    ("cpp", 10, "{:,.0f}"),
+    ("torch", 10, "{:,.0f}"),
+    ("ratio", 9, "{:.2f}"),
+)
+
+
+def _kernel_line(row: dict, header: bool = False) -> str:
+    cells = []
+    for name, width, fmt in KERNEL_COLUMNS:
+        text = ("cpp/torch" if name == "ratio" else name) if header else fmt.format(row[name])
+        cells.append(text.rjust(width))
+    return "  ".join(cells)
+
+
+def run_kernel_sizes(args) -> list[dict]:
+    """``--kernel-sizes``: the C++ kernel against the torch step per size, per thread count."""
+    results = []
+    for threads in args.threads_list or [args.threads]:
+        if threads:
+            torch.set_num_threads(threads)
+        print(
+            f"torch threads {torch.get_num_threads()}: env-steps/s with belief_kernel cpp and "
+            f"torch, medians of {KERNEL_REPEATS} interleaved repeats, belief reward",
+            flush=True,
+        )
+        print(_kernel_line({}, header=True), flush=True)
+        table = []
+        for size in kernel_sizes():
+            steps = _kernel_steps(size["cells"])
+            s, m, G, B = size["sensor"], size["m"], size["G"], size["B"]
+            envs = {k: Ours("cpu", s, m, B, G, "belief", k, steps) for k in ("cpp", "torch")}
+            rates = {k: [] for k in envs}
+            for _ in range(KERNEL_REPEATS):
+                for k, env in envs.items():
+                    rates[k].append(env.measure())
+            del envs
+            row = {**size, **{k: statistics.median(v) for k, v in rates.items()}}
+            row["ratio"] = row["cpp"] / row["torch"]
+            row["threads"] = torch.get_num_threads()
+            print(_kernel_line(row), flush=True)
+            table.append(row)
+        groups = [(s, [r for r in table if r["sensor"] == s]) for s in KERNEL_SIZES["sensor"]]
+        for label, subset in [*groups, ("both sensors", table)]:
+            point = switch_point(subset)
+            where = "nowhere (slower at the largest)" if point is None else f"from {point:,} cells"
+            print(f"cpp faster at every larger size tried, {label}: {where}", flush=True)
+        results += table
+    print(f"auto picks cpp from AUTO_CPP_CELLS = {AUTO_CPP_CELLS:,} cells", flush=True)
+    return results
+
+
+# ---------------------------------------------------------------------------------------- CLI
+def parse_args(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
         "--batch", type=int, nargs="+", help="B values (default 1 16 64 256, +4096 cuda)"
@@ -323,63 +554,82 @@ def parse_args():
         "--impl",
         dest="impls",
         nargs="+",
-        choices=["default", "eager", "compiled"],
-        help="default: the env as constructed; eager: env.eager() (the torch step); compiled: "
-        "compile=True (default: all three; --quick: default and eager)",
+        choices=IMPLS,
+        default=["auto", "torch"],
+        help="the env's belief_kernel per row: auto (its default), cpp (the C++ kernel, CPU "
+        "rows only), torch (the torch step), compile (torch.compile'd kernels); default: auto "
+        "torch",
     )
     ap.add_argument("--steps", type=int, default=10, help="timed env steps per repeat")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; medians reported")
     ap.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's choice)")
+    ap.add_argument(
+        "--threads-list",
+        type=int,
+        nargs="+",
+        help="run everything once per torch thread count, in this process (e.g. 1 2)",
+    )
     ap.add_argument("--grid", type=int, default=200, help="G (the paper's 200)")
     ap.add_argument(
         "--quick",
         action="store_true",
         help="headline only: cpu, bearing, m=4, B=256, belief and error, 5 steps",
     )
-    args = ap.parse_args()
+    ap.add_argument(
+        "--kernel-sizes",
+        action="store_true",
+        help="time belief_kernel cpp against torch over sizes instead (CPU; the other size "
+        "flags do not apply)",
+    )
+    args = ap.parse_args(argv)
     if args.quick:
-        args.impls = args.impls or ["default", "eager"]
         args.batch, args.targets, args.sensor = [256], [4], ["bearing"]
         args.device, args.reward, args.steps = args.device or ["cpu"], ["belief", "error"], 5
-    args.impls = args.impls or ["default", "eager", "compiled"]
+        args.grid = HEADLINE["G"]
     if args.device is None:
         args.device = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     if args.batch is None:
         args.batch = [1, 16, 64, 256]
+    for name in ("steps", "repeats"):
+        if getattr(args, name) < 1:
+            ap.error(f"--{name} must be >= 1")
+    if any(t < 1 for t in [args.threads or 1, *(args.threads_list or [])]):
+        ap.error("thread counts must be >= 1")
     return args
 
 
-def main():
-    args = parse_args()
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    print(
-        f"torch {torch.__version__}, numpy {np.__version__}, {platform.processor() or 'cpu'} x "
-        f"{os.cpu_count()}, torch threads {torch.get_num_threads()}, G = {args.grid}, "
-        f"{args.steps} steps x {args.repeats} repeats, "
-        f"THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE', 'unset')}"
-    )
-    if torch.cuda.is_available():
-        print(f"cuda: {torch.cuda.get_device_name()}")
-    print_header()
-    for device in args.device:
-        batches = args.batch + ([4096] if device == "cuda" and 4096 not in args.batch else [])
-        for sensor in args.sensor:
-            for m in args.targets:
-                for B in batches:
-                    refs = {
-                        ("authors", "-"): Reference(
-                            AuthorsStep(m, sensor, args.grid), args.steps, True
-                        ),
-                        ("numpy", "belief"): Reference(NumpyEnv(m, sensor, args.grid), args.steps),
-                    }
-                    case = dict(device=device, sensor=sensor, m=m, B=B)
-                    rewards = list(args.reward)
-                    if case == HEADLINE and "error" not in rewards:
-                        rewards.append("error")
-                    for row in run_config(args, device, sensor, m, B, rewards, refs):
-                        print_row(row)
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    threads_before = torch.get_num_threads()
+    try:
+        if args.threads:
+            torch.set_num_threads(args.threads)
+        threads = args.threads_list or [torch.get_num_threads()]
+        print(
+            f"torch {torch.__version__}, numpy {np.__version__}, {platform.processor() or 'cpu'} x "
+            f"{os.cpu_count()}, torch threads {', '.join(map(str, threads))}, G = {args.grid}, "
+            f"{args.steps} steps x {args.repeats} repeats, "
+            f"THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE', 'unset')}",
+            flush=True,
+        )
+        if torch.cuda.is_available():
+            print(f"cuda: {torch.cuda.get_device_name()}")
+        start_load = _load()
+        _print_load("start", start_load)
+        if args.kernel_sizes:
+            t0 = time.perf_counter()
+            run_kernel_sizes(args)
+            _print_load("end", _load())
+            print(f"wall time {time.perf_counter() - t0:.0f} s")
+            return 0
+        rows = run_tables(args)
+        end_load = _load()
+        _print_load("end", end_load)
+        print_headline(rows, (start_load, end_load))
+    finally:
+        torch.set_num_threads(threads_before)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
