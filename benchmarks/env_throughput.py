@@ -605,10 +605,14 @@ def main(argv=None) -> int:
         if args.threads:
             torch.set_num_threads(args.threads)
         threads = args.threads_list or [torch.get_num_threads()]
+        plan = (
+            ""
+            if args.kernel_sizes
+            else f"G = {args.grid}, {args.steps} steps x {args.repeats} repeats, "
+        )
         print(
             f"torch {torch.__version__}, numpy {np.__version__}, {platform.processor() or 'cpu'} x "
-            f"{os.cpu_count()}, torch threads {', '.join(map(str, threads))}, G = {args.grid}, "
-            f"{args.steps} steps x {args.repeats} repeats, "
+            f"{os.cpu_count()}, torch threads {', '.join(map(str, threads))}, {plan}"
             f"THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE', 'unset')}",
             flush=True,
         )
@@ -619,7 +623,10 @@ def main(argv=None) -> int:
         if args.kernel_sizes:
             t0 = time.perf_counter()
             run_kernel_sizes(args)
-            _print_load("end", _load())
+            end_load = _load()
+            _print_load("end", end_load)
+            if max(start_load, end_load) > (os.cpu_count() or 1):
+                print("the load exceeded the core count: these ratios are not to be relied on")
             print(f"wall time {time.perf_counter() - t0:.0f} s")
             return 0
         rows = run_tables(args)
