@@ -10,19 +10,18 @@
 //   image = sum_i exp(out_i);  image_mean = mean(image) / max(image)   (when asked)
 //
 // Memory traffic is one read of log_belief and one write of out, streamed (non-temporal stores
-// where the CPU has them, so the output's cache lines are never read). Each env runs in two
-// sweeps over its rows:
+// where the CPU has them, so the output's cache lines are never fetched). Each env runs in two
+// sweeps:
 //
-//   A. per row: the field row (in L1, shared by the targets), then u of every target into a
-//      per-thread scratch copy of the env (m G^2 floats, which stays in L2 / L3), and the row's
-//      maximum;
-//   B. per row: for every target u - max streamed to out, and exp of it added into the image
-//      row (in L1), for rows whose maximum is within log(float32 tiny) of the plane's (every
-//      other cell's exp is below the float32 normal range); the image row's sum and maximum.
+//   A. row by row: the field row (in L1, shared by the targets), then u of every target into a
+//      per-thread scratch copy of the env (m G^2 floats, in L2 / L3) and the row's maximum;
+//      then each target's peak and argmax from the row maxima;
+//   B. 16 rows at a time: u - peak of each target streamed to out, then, when the image is
+//      wanted, exp of the rows within reach of the peak summed into the block's image (in L1).
 //
 // exp is a degree-6 polynomial after the reduction by powers of two (within 2 ulp of torch.exp
 // on [-87, 0]) and atan2 the polynomial of activeloc.sensors.poly_atan2 (coefficients passed in
-// by the build as ATAN_C0 .. ATAN_C7), both written so that the compiler vectorizes the loops.
+// by the build as ATAN_C0 .. ATAN_C7), written so that the compiler vectorizes the loops.
 
 #pragma once
 
@@ -38,7 +37,6 @@
 #endif
 
 namespace activeloc {
-
 
 constexpr float kFloor = -87.0f;  // ceil(log(float32 tiny)), the torch path's clamp
 constexpr int64_t kBlock = 16;    // rows per block of sweep B (16 G floats: whole cache lines)
@@ -66,8 +64,8 @@ inline float exp_nonpos(float x) {
 }
 
 // The field of one row: atan2 (kind 1, the polynomial) or hypot (kind 2) of (dy, xs[c] - px).
-void field_row_generic(float* __restrict out, const float* __restrict xs, float dy, float px,
-                       int64_t n, int64_t kind) {
+inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
+                      int64_t n, int64_t kind) {
   if (kind == 2) {
     for (int64_t c = 0; c < n; ++c) {
       const float dx = xs[c] - px;
@@ -118,97 +116,68 @@ ACTIVELOC_FINITE float update_row(float* __restrict dst, const float* __restrict
 }
 
 // img += exp(u - peak).
-void exp_add_row_generic(float* __restrict img, const float* __restrict u, float peak,
+inline void exp_add_row_generic(float* __restrict img, const float* __restrict u, float peak,
                          int64_t n) {
   for (int64_t c = 0; c < n; ++c) img[c] += exp_nonpos(u[c] - peak);
 }
 
 #if defined(__AVX2__) && defined(__FMA__)
-// The same two loops in AVX2, 8 cells at a time: the atan2's division becomes a reciprocal
-// estimate refined by one Newton step (within 2 ulp of the quotient), and exp is skipped for
-// the 8-cell groups whose every cell is below cut (see measure_env).
-inline __m256 poly_atan_over(__m256 t) {  // atan(t) for t in [0, 1]
-  // Estrin's scheme: the same polynomial as Horner's in a chain of 5 steps instead of 9, so
-  // that the core overlaps more groups of cells (the long chain, not the arithmetic, bounds it).
-  const __m256 q = _mm256_mul_ps(t, t), q2 = _mm256_mul_ps(q, q), q4 = _mm256_mul_ps(q2, q2);
-  const __m256 a = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C1), q, _mm256_set1_ps(ATAN_C0));
-  const __m256 b = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C3), q, _mm256_set1_ps(ATAN_C2));
-  const __m256 c = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C5), q, _mm256_set1_ps(ATAN_C4));
-  const __m256 d = _mm256_fmadd_ps(_mm256_set1_ps(ATAN_C7), q, _mm256_set1_ps(ATAN_C6));
-  const __m256 lo = _mm256_fmadd_ps(b, q2, a), hi = _mm256_fmadd_ps(d, q2, c);
-  return _mm256_mul_ps(_mm256_fmadd_ps(hi, q4, lo), t);
-}
-
-inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
-                      int64_t n, int64_t kind) {
-  if (kind != 1 || n < 8) return field_row_generic(out, xs, dy, px, n, kind);
-  const __m256 sign = _mm256_set1_ps(-0.0f);
-  const __m256 ay = _mm256_set1_ps(dy < 0.0f ? -dy : dy), vpx = _mm256_set1_ps(px);
-  const __m256 tiny = _mm256_set1_ps(std::numeric_limits<float>::min());
-  const __m256 half_pi = _mm256_set1_ps(1.5707963267948966f), pi = _mm256_set1_ps(3.141592653589793f);
-  const __m256 flip = dy < 0.0f ? sign : _mm256_setzero_ps();
-  int64_t c = 0;
-  for (;; c += 8) {
-    if (c + 8 > n) c = n - 8;  // the last group overlaps the one before: same values again
-    const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(xs + c), vpx);
-    const __m256 ax = _mm256_andnot_ps(sign, dx);
-    const __m256 big = _mm256_max_ps(_mm256_max_ps(ax, ay), tiny), small = _mm256_min_ps(ax, ay);
-    __m256 r = _mm256_rcp_ps(big);
-    r = _mm256_mul_ps(r, _mm256_fnmadd_ps(big, r, _mm256_set1_ps(2.0f)));
-    __m256 p = poly_atan_over(_mm256_mul_ps(small, r));
-    p = _mm256_blendv_ps(p, _mm256_sub_ps(half_pi, p), _mm256_cmp_ps(ay, ax, _CMP_GT_OQ));
-    p = _mm256_blendv_ps(p, _mm256_sub_ps(pi, p), dx);  // the sign bit of dx picks
-    _mm256_storeu_ps(out + c, _mm256_xor_ps(p, flip));
-    if (c + 8 >= n) break;
-  }
-}
-
+// The image's exp in AVX2, 8 cells at a time, skipping the 8-cell groups whose every cell is
+// below cut (see measure_env). The compiler vectorizes every other loop here by itself.
 inline __m256 exp8_nonpos(__m256 x) {  // exp_nonpos on 8 lanes, the same steps
   x = _mm256_max_ps(x, _mm256_set1_ps(kFloor));
   const __m256 k = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   __m256 r = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693145751953125f), x);
   r = _mm256_fnmadd_ps(k, _mm256_set1_ps(1.428606765330187e-06f), r);
-  // 1 + r + r^2/2 + ... + r^6/720 by Estrin's scheme (see poly_atan_over)
-  const __m256 r2 = _mm256_mul_ps(r, r), r4 = _mm256_mul_ps(r2, r2);
-  const __m256 one = _mm256_set1_ps(1.0f);
-  const __m256 a = _mm256_add_ps(one, r);
-  const __m256 b = _mm256_fmadd_ps(_mm256_set1_ps(1.6666667e-1f), r, _mm256_set1_ps(0.5f));
-  const __m256 c = _mm256_fmadd_ps(_mm256_set1_ps(8.3333333e-3f), r, _mm256_set1_ps(4.1666667e-2f));
-  const __m256 hi = _mm256_fmadd_ps(_mm256_set1_ps(1.3888889e-3f), r2, c);
-  const __m256 p = _mm256_fmadd_ps(hi, r4, _mm256_fmadd_ps(b, r2, a));
+  __m256 p = _mm256_set1_ps(1.3888889e-3f);
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3333333e-3f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1666667e-2f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666667e-1f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(0.5f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
+  p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.0f));
   const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(k), _mm256_set1_epi32(127)), 23);
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
-inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float cut,
-                        int64_t n) {
+// The first and last 8-cell group of u - peak with a cell at or above cut, found without a
+// branch per group (one would mispredict at every edge of the belief's support); lo > hi when
+// there is none. The groups cover the first n - n % 8 cells.
+inline void lit_span(const float* __restrict u, float peak, float cut, int64_t n, int64_t* lo,
+                     int64_t* hi) {
   const __m256 vp = _mm256_set1_ps(peak), floor = _mm256_set1_ps(cut);
-  // First the first and last 8-cell group with a cell at or above cut (without a branch: a
-  // branch per group mispredicts at every edge of the belief's support), then exp over them.
-  int64_t lo = n, hi = -8, c = 0;
-  for (; c + 8 <= n; c += 8) {
+  int64_t first = n, last = -8;
+  for (int64_t c = 0; c + 8 <= n; c += 8) {
     const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + c), vp);
     const bool any = _mm256_movemask_ps(_mm256_cmp_ps(v, floor, _CMP_GE_OQ)) != 0;
-    hi = any ? c : hi;
-    lo = any && lo == n ? c : lo;
+    last = any ? c : last;
+    first = any && first == n ? c : first;
   }
+  *lo = first;
+  *hi = last;
+}
+
+// img += exp(u - peak) on the groups with a cell at or above cut (and the tail).
+inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float cut,
+                        int64_t n) {
+  int64_t lo, hi;
+  lit_span(u, peak, cut, n, &lo, &hi);
+  const __m256 vp = _mm256_set1_ps(peak);
   for (int64_t g = lo; g <= hi; g += 8) {
     const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + g), vp);
     _mm256_storeu_ps(img + g, _mm256_add_ps(_mm256_loadu_ps(img + g), exp8_nonpos(v)));
   }
-  if (c < n) exp_add_row_generic(img + c, u + c, peak, n - c);
-}
-#else
-inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
-                      int64_t n, int64_t kind) {
-  field_row_generic(out, xs, dy, px, n, kind);
+  const int64_t tail = n - n % 8;
+  if (tail < n) exp_add_row_generic(img + tail, u + tail, peak, n - tail);
 }
 
+#else
 inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float,
                         int64_t n) {
   exp_add_row_generic(img, u, peak, n);
 }
+
 #endif
 
 // The sum (in double) and, into *top, the maximum of n non-negative floats.
@@ -314,33 +283,31 @@ inline void measure_env(const Problem& p, const Env& e) {
     e.cells[2 * i] = row;
     e.cells[2 * i + 1] = col;
   }
-  // B: kBlock rows at a time, the normalized belief streamed out, one burst per target
-  // (interleaving the streamed stores with the loads of u was twice as slow on the project's
-  // AMD EPYC), and the block's image, in L1, summed.
-  // The image leaves out the cells below cut: together (m G^2 of them at most, each < e^cut)
-  // they hold less than 2^-24 of the image's sum, which is >= 1 (every peak cell is e^0): less
-  // than the float32 rounding of the sum. Whole rows and 8-cell groups are skipped.
+  // B: kBlock rows at a time, each target's block of the normalized belief streamed out in
+  // one burst (a contiguous span: streaming row by row, or with other work between the stores,
+  // was twice as slow on the project's AMD EPYC), then the image of the block, in L1, summed.
+  //
+  // The image leaves out the cells below cut: together (m G^2 at most, each < e^cut) they hold
+  // less than 2^-24 of the image's sum, which is >= 1 (every peak cell is e^0), so less than its
+  // float32 rounding. Rows with no cell at or above cut are skipped whole.
+  const bool image = e.image_mean != nullptr;
   const float cut = std::max(kFloor, std::log(std::ldexp(1.0f, -24) / static_cast<float>(p.m * C)));
   double total = 0.0;
   float brightest = 0.0f;
   float* img = w.img.data();
   for (int64_t r0 = 0; r0 < G; r0 += kBlock) {
     const int64_t rows = std::min(kBlock, G - r0), span = rows * G;
-    if (e.image_mean != nullptr) std::fill(img, img + span, 0.0f);
-    for (int64_t i = 0; i < p.m; ++i) {
-      const int64_t at = i * C + r0 * G;
-      const float peak = w.peak[i];
-      if (e.image_mean != nullptr)
-        for (int64_t r = 0; r < rows; ++r)
-          if (rowmax[i * G + r0 + r] - peak >= cut)
-            exp_add_row(img + r * G, u + at + r * G, peak, cut, G);
-      stream_shift(e.out + at, u + at, peak, span);
-    }
-    if (e.image_mean != nullptr) {
-      float top = 0.0f;
-      total += sum_and_max(img, span, &top);
-      brightest = top > brightest ? top : brightest;
-    }
+    for (int64_t i = 0; i < p.m; ++i)
+      stream_shift(e.out + i * C + r0 * G, u + i * C + r0 * G, w.peak[i], span);
+    if (!image) continue;
+    std::fill(img, img + span, 0.0f);
+    for (int64_t i = 0; i < p.m; ++i)
+      for (int64_t r = 0; r < rows; ++r)
+        if (rowmax[i * G + r0 + r] - w.peak[i] >= cut)
+          exp_add_row(img + r * G, u + i * C + (r0 + r) * G, w.peak[i], cut, G);
+    float top = 0.0f;
+    total += sum_and_max(img, span, &top);
+    brightest = top > brightest ? top : brightest;
   }
   if (e.image_mean != nullptr)
     *e.image_mean = static_cast<float>(total / static_cast<double>(C) / brightest);
