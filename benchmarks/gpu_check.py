@@ -9,11 +9,19 @@ with the output of the test and recipe subprocesses). Three parts, each ``ok``, 
 
 1. ``cuda_tests``: pytest ``-k cuda`` on the test files under ``tests/`` that mention CUDA.
 2. ``throughput``: the CUDA rows of ``benchmarks/env_throughput.py`` (its ``Ours`` and
-   ``Floor``), bearing, m = 4, G = 200, rewards ``error`` and ``belief``, eager and compiled, for
-   B = 256, 1024, 4096 and then doubling until the env's memory check refuses a batch, the GPU
-   runs out of memory or the next B would end past ``--bench-budget-s`` (checked before every
-   B, the first three included). Each variant is built alone (the others freed), so the largest
-   B is the one a single env fits. After timing, a few steady-state steps run (a) under
+   ``Floor``), bearing, m = 4, G = 200, rewards ``error`` and ``belief``, the belief kernels
+   ``torch`` and ``compile`` (the env's ``belief_kernel``; ``kernel`` in a row is the one that
+   ran, ``torch`` where compiling failed), for B = 256, 1024, 4096 and then doubling up to
+   ``--max-batch`` (16384) until the env's memory check refuses a batch, the GPU runs out of
+   memory or the next B would end past ``--bench-budget-s`` (checked before every B, the first
+   three included). Each variant is built alone (the others freed), so the largest B is the one
+   a single env fits. Each row gives env-steps/s, its ratio to the floor (``x_floor``: an
+   in-place add over a tensor of the beliefs' size) and the memory bandwidth it uses: a step
+   reads and writes the belief, ``2 * 4 * m * G**2`` bytes per env-step (1.28 MB here), so
+   ``bandwidth_gbps`` is env-steps/s times that, ``of_copy`` its fraction of the device-to-device
+   copy bandwidth measured in the same run (``y.copy_(x)`` over 1 GiB, read plus write) and
+   ``of_nominal`` its fraction of the datasheet peak where the device is one of
+   :data:`NOMINAL_BANDWIDTH_GBPS` (else None). After timing, a few steady-state steps run (a) under
    ``torch.cuda.set_sync_debug_mode("error")``, which raises at the first operation that waits
    for the GPU (``.item()``, ``if tensor:``, a copy to the host, ...), and (b) under
    ``torch.profiler``, counting ``Memcpy HtoD`` / ``Memcpy DtoH`` events and ``.item()`` calls.
@@ -39,6 +47,7 @@ import gc
 import json
 import os
 import platform
+import re
 import statistics
 import subprocess
 import sys
@@ -65,7 +74,24 @@ TD3_FRAMES_PER_BATCH, TD3_LEARNING_STARTS = 320, 960
 TD3_UTD = 1.0  # the paper config's one update per frame, pinned: updates/s depend on it
 TD3_MIN_FRAMES = TD3_LEARNING_STARTS + 2 * TD3_FRAMES_PER_BATCH
 SENSOR, TARGETS, GRID = "bearing", 4, 200
-REWARDS, IMPLS = ("error", "belief"), ("eager", "compiled")
+REWARDS, IMPLS = ("error", "belief"), ("torch", "compile")
+BYTES_PER_ENV_STEP = 2 * 4 * TARGETS * GRID**2  # one read and one write of a float32 belief
+# Datasheet memory bandwidth (GB/s, 1e9 bytes) of the devices this check knows, by a piece of
+# torch.cuda.get_device_name(), matched in this order (case-insensitive, at the start of a word:
+# :func:`nominal_bandwidth`), from NVIDIA's datasheets: H200, H100
+# (SXM5 80GB HBM3, NVL 94GB, PCIe 80GB HBM2e) and A100 (80GB SXM4 / PCIe, 40GB) datasheets.
+NOMINAL_BANDWIDTH_GBPS = {
+    "H200": 4800.0,
+    "H100 NVL": 3900.0,
+    "H100 PCIe": 2000.0,
+    "H100 80GB HBM3": 3350.0,
+    "H100 SXM": 3350.0,
+    "A100-SXM4-80GB": 2039.0,
+    "A100 80GB PCIe": 1935.0,
+    "A100-SXM4-40GB": 1555.0,
+    "A100-PCIE-40GB": 1555.0,
+}
+COPY_BYTES = 2**30  # the tensor of the copy-bandwidth measurement
 NO_CUDA = "CUDA is not available on this machine (torch.cuda.is_available() is False)"
 
 
@@ -248,7 +274,8 @@ def measure_variant(args, B: int, reward: str, impl: str, log: Log) -> dict:
         warnings.simplefilter("always")
         bench = Ours("cuda", SENSOR, TARGETS, B, GRID, reward, impl, args.steps)
         rates = [bench.measure() for _ in range(args.repeats)]
-    # The compiled env falls back to eager with a warning: such a row must not pass as compiled.
+    # The compile kernel falls back to the torch step with a warning: the row says which ran.
+    row["kernel"] = bench.env.belief_kernel
     row["warnings"] = sorted({str(w.message).splitlines()[0] for w in caught})[:5]
     row["rate"] = statistics.median(rates)
     row["spread"] = (max(rates) - min(rates)) / row["rate"]
@@ -258,13 +285,58 @@ def measure_variant(args, B: int, reward: str, impl: str, log: Log) -> dict:
     _free()
     hd = row["host_device"]
     log(
-        f"  B={B:>6} {reward:>6} {impl:>8}: {row['rate']:>12,.0f} env-steps/s "
-        f"(spread {row['spread']:.0%}, first call {row['first_call_s']:.1f} s); sync: "
+        f"  B={B:>6} {reward:>6} {impl:>8} (ran {row['kernel']}): {row['rate']:>12,.0f} "
+        f"env-steps/s (spread {row['spread']:.0%}, first call {row['first_call_s']:.1f} s); sync: "
         f"{hd['sync']}; memcpy HtoD {hd['memcpy_htod']}, DtoH {hd['memcpy_dtoh']}, "
         f".item() {hd['item_calls']} in {hd['steps']} steps"
         + (f"; warnings: {row['warnings']}" if row["warnings"] else "")
     )
     return row
+
+
+def nominal_bandwidth(device_name: str) -> float | None:
+    """The datasheet bandwidth (GB/s) of ``device_name`` from :data:`NOMINAL_BANDWIDTH_GBPS`."""
+    name = device_name.lower()
+    for key, gbps in NOMINAL_BANDWIDTH_GBPS.items():
+        # A key starts a word: "H200" is not the GH200's (another memory, another figure).
+        if re.search(r"(?<![a-z0-9])" + re.escape(key.lower()), name):
+            return gbps
+    return None
+
+
+def copy_bandwidth(nbytes: int = COPY_BYTES, repeats: int = 20) -> float:
+    """Device-to-device copy bandwidth in GB/s: ``y.copy_(x)`` over ``nbytes``, timed with CUDA
+    events, counting the read and the write (2 * nbytes per copy); the best of three rounds."""
+    x = torch.ones(nbytes // 4, device="cuda")
+    y = torch.empty_like(x)
+    y.copy_(x)
+    best = 0.0
+    for _ in range(3):
+        begin, end = torch.cuda.Event(enable_timing=True), torch.cuda.Event(enable_timing=True)
+        begin.record()
+        for _ in range(repeats):
+            y.copy_(x)
+        end.record()
+        end.synchronize()
+        best = max(best, 2 * nbytes * repeats / (begin.elapsed_time(end) / 1e3) / 1e9)
+    del x, y
+    _free()
+    return best
+
+
+def _bandwidth(rate: float, reference: dict) -> dict:
+    """The bandwidth of ``rate`` env-steps/s and its fractions of the copy and nominal peaks."""
+    gbps = rate * BYTES_PER_ENV_STEP / 1e9
+    copy, nominal = reference.get("copy_gbps"), reference.get("nominal_gbps")
+    return {
+        "bandwidth_gbps": gbps,
+        "of_copy": gbps / copy if copy else None,
+        "of_nominal": gbps / nominal if nominal else None,
+    }
+
+
+def _fraction(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.0%}"
 
 
 def run_throughput(args, log: Log) -> dict:
@@ -280,10 +352,26 @@ def run_throughput(args, log: Log) -> dict:
         "required_batches": list(args.batch),
         "max_batch": args.max_batch,
         "budget_s": args.bench_budget_s,
+        "bytes_per_env_step": BYTES_PER_ENV_STEP,
     }
     if not torch.cuda.is_available():
         return {**_skipped(NO_CUDA, log, "throughput"), "config": config}
     log(f"throughput: {SENSOR}, m = {TARGETS}, G = {GRID}, {args.steps} steps x {args.repeats}")
+    reference = {"device": None, "nominal_gbps": None, "copy_gbps": None}
+    try:
+        reference["device"] = torch.cuda.get_device_name()
+        reference["nominal_gbps"] = nominal_bandwidth(reference["device"])
+        reference["copy_gbps"] = copy_bandwidth()
+    except Exception as err:  # the fractions are then left out, the rates are still measured
+        reference["error"] = f"bandwidth reference failed: {err!r}"
+        with contextlib.suppress(Exception):
+            _free()
+    log(
+        f"throughput: {reference['device']}: device-to-device copy "
+        f"{reference['copy_gbps'] or 0:,.0f} GB/s (read + write), nominal "
+        f"{reference['nominal_gbps'] or 'unknown'} GB/s; a step moves {BYTES_PER_ENV_STEP:,} "
+        f"bytes per env" + (f"; {reference['error']}" if "error" in reference else "")
+    )
     plan = list(args.batch)
     while plan[-1] * 2 <= args.max_batch:
         plan.append(plan[-1] * 2)
@@ -307,6 +395,12 @@ def run_throughput(args, log: Log) -> dict:
                 for impl in IMPLS:
                     row = measure_variant(args, B, reward, impl, log)
                     row["x_floor"] = row["rate"] / floors[B]
+                    row.update(_bandwidth(row["rate"], reference))
+                    log(
+                        f"  B={B:>6} {reward:>6} {impl:>8}: {row['x_floor']:.2f} x floor, "
+                        f"{row['bandwidth_gbps']:,.0f} GB/s = {_fraction(row['of_copy'])} of "
+                        f"the copy, {_fraction(row['of_nominal'])} of nominal"
+                    )
                     rows.append(row)
         except Exception as err:
             if not _out_of_memory(err):
@@ -314,16 +408,31 @@ def run_throughput(args, log: Log) -> dict:
             stopped = f"memory at B = {B}: {str(err).splitlines()[0]}"
             break  # the failed variant is freed below, once the exception no longer holds it
         took = time.perf_counter() - t0
-        log(f"  B={B:>6} floor: {floors[B]:>12,.0f} (B done in {took:.0f} s)")
+        floor_bw = _bandwidth(floors[B], reference)
+        log(
+            f"  B={B:>6} floor: {floors[B]:>12,.0f} ({floor_bw['bandwidth_gbps']:,.0f} GB/s = "
+            f"{_fraction(floor_bw['of_copy'])} of the copy; B done in {took:.0f} s)"
+        )
         first_calls = sum(r["first_call_s"] for r in rows if r["B"] == B)
         last = (B, first_calls, max(0.0, took - first_calls))
     _free()
     log(f"throughput: stopped: {stopped}")
+    log("throughput:      B  reward  kernel   env-steps/s  x floor    GB/s  of copy  of nominal")
+    for r in rows:
+        log(
+            f"throughput: {r['B']:>6}  {r['reward']:>6}  {r.get('kernel', r['impl']):>7}  "
+            f"{r['rate']:>12,.0f}  {r['x_floor']:>7.2f}  {r['bandwidth_gbps']:>6,.0f}  "
+            f"{_fraction(r['of_copy']):>7}  {_fraction(r['of_nominal']):>10}"
+        )
     return {
         "status": "ok",
         "config": config,
         "rows": rows,
         "floor": {str(B): rate for B, rate in floors.items()},
+        "bandwidth": {
+            **reference,
+            "floor": {str(B): _bandwidth(rate, reference) for B, rate in floors.items()},
+        },
         "stopped": stopped,
         "largest_batch": max((r["B"] for r in rows), default=None),
         "wall_s": round(time.perf_counter() - start, 1),
@@ -494,7 +603,7 @@ def parse_args(argv=None):
         default=[256, 1024, 4096],
         help="B values first (the budget and the memory still stop them)",
     )
-    ap.add_argument("--max-batch", type=int, default=65536, help="doubling stops here")
+    ap.add_argument("--max-batch", type=int, default=16384, help="doubling stops here")
     ap.add_argument("--steps", type=int, default=20, help="timed env steps per repeat")
     ap.add_argument("--repeats", type=int, default=3, help="timed rounds; medians reported")
     ap.add_argument("--check-steps", type=int, default=5, help="steps under the copy checks")
