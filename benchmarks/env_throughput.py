@@ -19,10 +19,10 @@ The references, measured interleaved with our rows:
 * ``copy``: ``torch.add(x, 1.0, out=y)`` into a preallocated ``y`` of the same size: the least an
   out-of-place step (a new belief from the old one, as the env's step) can do. On the CPU a
   normal store into ``y`` first reads its cache lines, so ``copy`` is slower than ``floor``
-  (about 1.6x at B = 256, m = 4, G = 200); a kernel with streaming stores can beat it. Of
-  ``torch.add(..., out=y)`` and ``y.copy_(x)``, measured once at that size on one core of a
-  2-core AMD EPYC, the add was the faster (18-20 ms against 19-22 ms a pass; ``copy_`` is the
-  faster one on small, cache-resident tensors).
+  (about 1.6x the time at B = 256, m = 4, G = 200); a kernel with streaming stores can in
+  principle beat it. Of ``torch.add(..., out=y)`` and ``y.copy_(x)``, measured once at that size
+  on one core of a 2-core AMD EPYC, the add was the faster (18-20 ms against 19-22 ms a pass;
+  ``copy_`` is the faster one on small, cache-resident tensors).
 
 Columns: ``steps/s`` is env-steps per second (B x steps / wall time; one env for ``authors`` and
 ``numpy``), ``x authors`` / ``x numpy`` are a row's steps/s over the reference's, ``/ floor`` and
@@ -48,7 +48,7 @@ C++ kernel was faster at every larger size tried: where ``auto`` should switch t
     python benchmarks/env_throughput.py --quick --threads-list 1 2
     python benchmarks/env_throughput.py                        # the full grid (tens of minutes)
     python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --impl cpp torch
-    python benchmarks/env_throughput.py --kernel-sizes --threads 1   # about 1-3 minutes
+    python benchmarks/env_throughput.py --kernel-sizes --threads 1   # about half a minute
 """
 
 from __future__ import annotations
