@@ -67,6 +67,7 @@ RESUME_OVERRIDABLE = (
     "resume",
     "run_dir",
     "overwrite",
+    "env.belief_kernel",  # how the belief step runs (same results): the device may change
     "collector.total_frames",
     "logger",
     "eval",
@@ -350,7 +351,8 @@ def resume_config(cfg: DictConfig) -> tuple[DictConfig, dict | None]:
     """With ``resume=PATH``: the checkpoint and its config, with run-control fields from ``cfg``.
 
     Fields outside :data:`RESUME_OVERRIDABLE` that differ from the checkpoint's are ignored with
-    a warning (the networks and the env must match the saved weights).
+    a warning (the networks and the env must match the saved weights); fields of an older
+    version that are no longer options (such as ``env.compile``) are dropped with a warning.
     """
     if not cfg.resume:
         return cfg, None
@@ -377,7 +379,14 @@ def resume_config(cfg: DictConfig) -> tuple[DictConfig, dict | None]:
         )
     retired = sorted(k for k in stored - known if not overridable(k))
     if retired:
-        warnings.warn(f"resume: the checkpoint's {retired} are no longer options", stacklevel=2)
+        from activeloc.training.config import RETIRED_ENV_KEYS
+
+        hints = [f"env.{k}: {v}" for k, v in RETIRED_ENV_KEYS.items() if f"env.{k}" in retired]
+        warnings.warn(
+            f"resume: the checkpoint's {retired} are no longer options and are dropped"
+            + "".join(f"; {h}" for h in hints),
+            stacklevel=2,
+        )
     # The current config with the checkpoint's values: a field the run's version did not have
     # takes today's default.
     merged = cfg.copy()

@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import torch
 from torchrl.envs.utils import step_mdp
 
+from activeloc.belief import BELIEF_KERNELS
 from activeloc.env import (
     AUTHORS_CONVENTIONS,
     AUTHORS_MOVING_CONVENTIONS,
@@ -236,6 +237,8 @@ class EvalConfig:
     ``env`` may be given as a dict of EnvParams keywords; it is validated here, once.
     ``conventions="authors"`` replaces the fields of ``AUTHORS_CONVENTIONS`` (and, for moving
     targets, of ``AUTHORS_MOVING_CONVENTIONS``) when the env is built: see :func:`eval_params`.
+    ``belief_kernel`` is the env's (``"auto"``, ``"cpp"``, ``"torch"`` or ``"compile"``: how
+    the belief step runs, with the same results within float rounding).
 
     Example::
 
@@ -249,7 +252,7 @@ class EvalConfig:
     seed: int = 0
     conventions: str = "ours"
     device: str = "cpu"
-    compile: bool = False
+    belief_kernel: str = "auto"
 
     def __post_init__(self):
         if isinstance(self.env, dict):
@@ -268,6 +271,10 @@ class EvalConfig:
             raise ValueError(f"episodes must be >= 1, got {self.episodes}")
         if self.conventions not in CONVENTIONS:
             raise ValueError(f"conventions must be 'ours' or 'authors', got {self.conventions!r}")
+        if self.belief_kernel not in BELIEF_KERNELS:
+            raise ValueError(
+                f"belief_kernel must be one of {list(BELIEF_KERNELS)}, got {self.belief_kernel!r}"
+            )
 
 
 def eval_params(cfg: EvalConfig) -> EnvParams:
@@ -292,7 +299,7 @@ def make_eval_env(cfg: EvalConfig) -> ActiveLocalizationEnv:
         batch_size=(cfg.episodes,),
         device=cfg.device,
         seed=cfg.seed,
-        compile=cfg.compile,
+        belief_kernel=cfg.belief_kernel,
     )
 
 
@@ -533,10 +540,12 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument(
-        "--compile",
-        action="store_true",
-        help="torch.compile the env's belief kernels: faster steps at G = 200 after a compile of"
-        " 10-60 s; same results within float rounding",
+        "--belief-kernel",
+        default="auto",
+        choices=BELIEF_KERNELS,
+        help="how the env's belief step runs, with the same results within float rounding: auto"
+        " (default: the C++ kernel on the CPU for the bearing and range sensors, else torch),"
+        " cpp, torch, or compile (torch.compile'd kernels, compiled at the first step)",
     )
     ap.add_argument(
         "--threads",
@@ -601,7 +610,7 @@ def main(argv=None) -> int:
             seed=args.seed,
             conventions=args.conventions,
             device=args.device,
-            compile=args.compile,
+            belief_kernel=args.belief_kernel,
         )
         if args.compare:
             policies = _csv(args.compare, str)

@@ -167,8 +167,9 @@ def check_same_episodes(runs: list[dict]) -> None:
     for run in runs[1:]:
         for key in EPISODE_FIELDS:
             a, b = _select(first["config"], key), _select(run["config"], key)
-            if key == "env":  # the training batch, the reward and compiling leave the episodes
-                same = ("num_envs", "reward", "compile")  # (and the errors) as they are
+            if key == "env":  # the training batch, the reward and the belief kernel (older
+                # runs: compile) leave the episodes (and the errors) as they are
+                same = ("num_envs", "reward", "belief_kernel", "compile")
                 a, b = ({k: v for k, v in d.items() if k not in same} for d in (a, b))
             if a != b:
                 raise ValueError(

@@ -19,7 +19,10 @@ env:  # the problem (activeloc.env.EnvParams); the evaluation env uses the same 
   reward: info_gain  # info_gain: decrease of the beliefs' total entropy (nats, no truth); error:
                      # -mean localization error (authors' code); belief: -mean image intensity
   num_envs: 32  # envs stepped as one batch by the collector
-  compile: false  # true: torch.compile the belief kernels (compiling takes 10-60 s at start)
+  belief_kernel: auto  # auto | cpp | torch | compile: how the belief step runs (same results
+                       # within float rounding); auto: the C++ kernel on the CPU for bearing and
+                       # range (built once per machine), else torch; compile: torch.compile'd
+                       # kernels (compiled at the first step)
   extra: {}  # any other EnvParams field, e.g. {start_init: center, noise_std: 0.1}
 
 collector:

@@ -1,5 +1,8 @@
 """Shared pytest set-up for the activeloc tests."""
 
+import os
+import shutil
+
 import pytest
 import torch
 
@@ -28,3 +31,16 @@ def tiny_env():
         return ActiveLocalizationEnv(**{**kw, **overrides})
 
     return make
+
+
+@pytest.fixture
+def cpp_kernel():
+    """The C++ belief kernel, built (or loaded from torch's extension cache) for the test.
+
+    Skips only where no C++ compiler is installed; a build that fails with one is a failure.
+    """
+    if shutil.which(os.environ.get("CXX", "c++")) is None:
+        pytest.skip("no C++ compiler to build the C++ belief kernel with")
+    from activeloc import belief_cpu
+
+    belief_cpu.load()

@@ -1,7 +1,9 @@
-"""The CPU fast paths: the polynomial atan2, the output-buffer pool and the compiled step.
+"""The CPU fast paths: the polynomial atan2, the output-buffer pool, the C++ and the compiled
+belief kernels.
 
-Each is checked against the plain path it replaces: ``torch.atan2``, fresh tensors, the eager
-env. Speed is measured in ``benchmarks/env_throughput.py``, not here.
+Each is checked against the plain path it replaces: ``torch.atan2``, fresh tensors, the torch
+step (whole rollouts per ``belief_kernel``: ``tests/test_belief_kernel.py``). Speed is measured
+in ``benchmarks/env_throughput.py``, not here.
 """
 
 from __future__ import annotations
@@ -128,34 +130,7 @@ def test_collector_reuses_buffers_and_matches_a_pool_free_run(tiny_env):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("sensor", ["bearing", "range"])
-def test_compiled_env_matches_eager(sensor):
-    def roll(compiled):
-        env = ActiveLocalizationEnv(
-            num_targets=2, sensor=sensor, grid_size=16, batch_size=(6,), reward="belief", seed=1
-        )
-        if compiled:
-            env.compile()
-        torch.manual_seed(0)
-        return env.rollout(6, break_when_any_done=False)
-
-    with torch.no_grad():
-        eager, comp = roll(False), roll(True)
-    for key in ["robot_position", "target_position", "measurement"]:
-        assert torch.equal(eager["next", key], comp["next", key])
-    torch.testing.assert_close(
-        comp["next", "log_belief"], eager["next", "log_belief"], rtol=1e-4, atol=1e-3
-    )
-    torch.testing.assert_close(
-        comp["next", "reward"], eager["next", "reward"], rtol=1e-4, atol=1e-6
-    )
-    # Estimates are argmax cells: a near tie may flip, never by more than a cell or two.
-    gap = (comp["next", "target_estimate"] - eager["next", "target_estimate"]).abs()
-    assert (gap > 1e-5).float().mean() < 0.05
-
-
-@pytest.mark.slow
-def test_evaluate_compile_flag_gives_the_eager_numbers():
+def test_evaluate_belief_kernel_flag_gives_the_torch_numbers():
     import json
     import subprocess
     import sys
@@ -172,26 +147,17 @@ def test_evaluate_compile_flag_gives_the_eager_numbers():
         "--threads",
         "1",
     ]
-    eager = subprocess.run(args, capture_output=True, text=True, timeout=600)
-    comp = subprocess.run([*args, "--compile"], capture_output=True, text=True, timeout=600)
-    assert eager.returncode == 0 and comp.returncode == 0, comp.stderr[-2000:]
-    e, c = json.loads(eager.stdout), json.loads(comp.stdout)
-    assert c["config"]["compile"] is True and e["config"]["compile"] is False
+    runs = {
+        kernel: subprocess.run(
+            [*args, "--belief-kernel", kernel], capture_output=True, text=True, timeout=600
+        )
+        for kernel in ("torch", "compile")
+    }
+    for run in runs.values():
+        assert run.returncode == 0, run.stderr[-2000:]
+    e, c = (json.loads(runs[k].stdout) for k in ("torch", "compile"))
+    assert c["config"]["belief_kernel"] == "compile" and e["config"]["belief_kernel"] == "torch"
     assert c["error_curve"] == pytest.approx(e["error_curve"], abs=1e-4)
-
-
-@pytest.mark.slow
-def test_recipe_env_compile_reaches_the_train_and_eval_envs():
-    from omegaconf import OmegaConf
-
-    from activeloc import training as T
-
-    cfg = OmegaConf.create(
-        {"env": {"num_targets": 2, "grid_size": 16, "num_envs": 2, "compile": True, "extra": {}}}
-    )
-    assert T.env_kwargs(cfg)["compile"] is True
-    ev = T.eval_config(cfg, episodes=2, seed=0, device="cpu")
-    assert ev.compile is True and (ev.env.num_targets, ev.env.grid_size) == (2, 16)
 
 
 def _mid_episode(sensor, batch, grid, steps=5):
@@ -228,10 +194,9 @@ def _assert_kernel_matches(got, want, need_image):
 
 @pytest.mark.parametrize("sensor", ["bearing", "range"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_cpu_kernel_matches_the_torch_step(sensor, threads):
+def test_cpu_kernel_matches_the_torch_step(sensor, threads, cpp_kernel):
     from activeloc import belief as B
 
-    pytest.importorskip("activeloc.belief_cpu").cpu_kernel()
     env, lb, robot, z = _mid_episode(sensor, batch=7, grid=40)
     cfg = env._kernel
     old = torch.get_num_threads()
@@ -252,10 +217,9 @@ def test_cpu_kernel_matches_the_torch_step(sensor, threads):
     assert got[0].data_ptr() == out.data_ptr() and torch.equal(lb, before)
 
 
-def test_cpu_kernel_image_mean_skips_only_cells_below_the_float_range():
+def test_cpu_kernel_image_mean_skips_only_cells_below_the_float_range(cpp_kernel):
     from activeloc import belief as B
 
-    pytest.importorskip("activeloc.belief_cpu").cpu_kernel()
     # A belief with whole rows far below log(tiny) next to rows near the peak, and one with
     # every cell at the peak: the image mean must follow the eager image in both.
     env, lb, robot, z = _mid_episode("bearing", batch=2, grid=32, steps=1)
@@ -286,7 +250,7 @@ def test_cpu_kernel_serves_only_the_fields_and_residuals_it_implements():
     with pytest.raises(ValueError, match="CPU kernel"):
         B._run_cpu_kernel(cfg, prior, torch.zeros(2, 2), torch.ones(2, 1), False)
     # The compiled step falls back to the torch kernels for it, with the same results.
-    step = B.make_measurement_step(cfg, compile=True)
+    step = B.make_measurement_step(cfg, kernel="compile")
     got, want = (
         step(prior, torch.zeros(2, 2), torch.ones(2, 1)),
         B.measurement_step(cfg, prior, torch.zeros(2, 2), torch.ones(2, 1)),

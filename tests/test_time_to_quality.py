@@ -114,13 +114,18 @@ def test_bad_arguments_are_reported(tmp_path, capsys):
     assert "no checkpoints/last.pt" in capsys.readouterr().err
 
 
-def test_the_reward_and_the_training_batch_leave_the_episodes_the_same():
-    env = {"num_targets": 2, "grid_size": 16, "reward": "error", "num_envs": 4, "compile": False}
-    run = {"run_dir": "a", "config": {"env": env, "eval": {"episodes": 3, "seed": 0}}}
-    other = {**env, "reward": "info_gain", "num_envs": 16, "compile": True}
-    TTQ.check_same_episodes(
-        [run, {**run, "run_dir": "b", "config": {**run["config"], "env": other}}]
-    )
+def test_the_reward_the_training_batch_and_the_belief_kernel_leave_the_episodes_the_same():
+    env = {"num_targets": 2, "grid_size": 16, "reward": "error", "num_envs": 4}
+    run = {
+        "run_dir": "a",
+        "config": {"env": {**env, "belief_kernel": "cpp"}, "eval": {"episodes": 3, "seed": 0}},
+    }
+    other = {**env, "reward": "info_gain", "num_envs": 16, "belief_kernel": "torch"}
+    older = {**env, "compile": True}  # a run of an older version
+    for env_b in (other, older):
+        TTQ.check_same_episodes(
+            [run, {**run, "run_dir": "b", "config": {**run["config"], "env": env_b}}]
+        )
     bigger = {**env, "grid_size": 32}
     with pytest.raises(ValueError, match="evaluate on different episodes"):
         TTQ.check_same_episodes(

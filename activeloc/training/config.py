@@ -14,6 +14,7 @@ import math
 
 from omegaconf import DictConfig, OmegaConf
 
+from activeloc.belief import BELIEF_KERNELS
 from activeloc.env import EnvParams
 from activeloc.models import ModelSpec
 
@@ -35,6 +36,9 @@ LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
 COLLECTOR_KINDS = ("single", "multi_sync", "multi_async", "ray")
 # Kinds whose batches come from weights up to one batch older than the learner's: off-policy only.
 ASYNC_KINDS = ("multi_async",)
+# env keys of older versions' configs -> what replaced them. A config that sets one is refused;
+# a saved run's config keeps it, and resume and env_kwargs leave it out.
+RETIRED_ENV_KEYS = {"compile": "env.belief_kernel (auto | cpp | torch | compile) replaced it"}
 
 
 class ConfigError(ValueError):
@@ -105,7 +109,10 @@ def validate_config(cfg: DictConfig, obs: str, algorithm: str = "td3") -> None:
     check(cfg, "seed", int, 0)
     if cfg.num_threads is not None:
         check(cfg, "num_threads", int, 1)
-    check_bool(cfg, "env.compile")
+    for key, instead in RETIRED_ENV_KEYS.items():
+        if key in cfg.env:
+            raise ConfigError(f"env.{key} is no longer an option: {instead}")
+    check(cfg, "env.belief_kernel", choices=BELIEF_KERNELS, default="auto")
     try:
         EnvParams(**problem_kwargs(cfg))
     except (TypeError, ValueError) as err:
@@ -219,10 +226,14 @@ def validate_off_policy(cfg) -> None:
 
 
 def env_kwargs(cfg: DictConfig) -> dict:
-    """The :class:`EnvParams` keywords of ``cfg.env`` (its named fields plus ``env.extra``)."""
+    """The env's keywords of ``cfg.env``: the :class:`EnvParams` fields (its named fields plus
+    ``env.extra``) and ``belief_kernel``; a :data:`RETIRED_ENV_KEYS` entry of an older run's
+    config is left out."""
     env = OmegaConf.to_container(cfg.env, resolve=True)
     extra = env.pop("extra", None) or {}
     env.pop("num_envs", None)
+    for key in RETIRED_ENV_KEYS:
+        env.pop(key, None)
     clash = set(extra) & set(env)
     if clash:
         raise ConfigError(f"env.extra repeats named env fields {sorted(clash)}; set them directly")
@@ -230,9 +241,9 @@ def env_kwargs(cfg: DictConfig) -> dict:
 
 
 def problem_kwargs(cfg: DictConfig) -> dict:
-    """:func:`env_kwargs` without the env's ``compile`` switch: the EnvParams fields only."""
+    """:func:`env_kwargs` without ``belief_kernel`` (how the step runs): the EnvParams fields."""
     kw = env_kwargs(cfg)
-    kw.pop("compile", None)
+    kw.pop("belief_kernel", None)
     return kw
 
 

@@ -28,7 +28,7 @@ def eval_config(
 
     kw = env_kwargs(cfg)
     kw.pop("reward", None)  # the harness scores final errors, whatever the training reward
-    compile_ = kw.pop("compile", False)
+    belief_kernel = kw.pop("belief_kernel", "auto")
     return EvalConfig(
         policy=policy,
         checkpoint=checkpoint,
@@ -36,7 +36,7 @@ def eval_config(
         episodes=episodes,
         seed=seed,
         device=str(device),
-        compile=compile_,
+        belief_kernel=belief_kernel,
     )
 
 
