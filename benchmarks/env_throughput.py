@@ -391,6 +391,10 @@ def print_headline(rows: list[dict], loads: tuple[float, float]):
     """The headline lines (or why there are none) from every table's rows."""
     case = ", ".join(f"{k} = {v}" if k in ("m", "B", "G") else str(v) for k, v in HEADLINE.items())
     cores = os.cpu_count() or 1
+    ours = [r for r in rows if _is_headline(r) and r["variant"] == "auto"]
+    if not ours:
+        print(f"headline ({case}): not run (it needs that case and --impl auto)")
+        return
     if max(loads) > cores:
         print(
             f"headline ({case}) not reported: the load was {loads[0]:.2f} at the start and "
@@ -398,9 +402,6 @@ def print_headline(rows: list[dict], loads: tuple[float, float]):
             f"are not reported (at load 10 on 2 cores x authors read 3x too high)"
         )
         return
-    ours = [r for r in rows if _is_headline(r) and r["variant"] == "auto"]
-    if not ours:
-        print(f"headline ({case}): not run (it needs that case and --impl auto)")
     for r in ours:
         print(
             f"headline ({case}, torch threads {r['threads']}), {r['reward']} reward: "
