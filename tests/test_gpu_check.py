@@ -53,7 +53,7 @@ def test_quick_run_on_a_cpu_skips_every_cuda_part_with_a_reason(gpu_check, tmp_p
     # What would have run is recorded all the same.
     bench = report["throughput"]["config"]
     assert (bench["sensor"], bench["m"], bench["G"]) == ("bearing", 4, 200)
-    assert bench["rewards"] == ["error", "belief"] and bench["impls"] == ["eager", "compiled"]
+    assert bench["rewards"] == ["error", "belief"] and bench["impls"] == ["torch", "compile"]
     assert bench["required_batches"] == [256]  # --quick
     td3 = report["td3_image"]["config"]
     assert td3["config_name"] == "config_image_paper" and "device=cuda" in td3["overrides"]
