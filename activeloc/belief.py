@@ -34,6 +34,7 @@ __all__ = [
     "image_mean",
     "entropy",
     "statistics",
+    "statistics_tensor",
     "BeliefStatistics",
     "predict",
     "gaussian_kernel1d",
@@ -216,6 +217,13 @@ def statistics(log_belief: torch.Tensor, area_size: float) -> BeliefStatistics:
     )
 
 
+def statistics_tensor(log_belief: torch.Tensor, area_size: float) -> torch.Tensor:
+    """:func:`statistics` as one tensor (*B, m, 6): mean x, mean y, std x, std y, correlation,
+    entropy (the order of :class:`BeliefStatistics`)."""
+    st = statistics(log_belief, area_size)
+    return torch.cat((st.mean, st.std, st.corr.unsqueeze(-1), st.entropy.unsqueeze(-1)), -1)
+
+
 def gaussian_kernel1d(std_cells: float, device=None) -> torch.Tensor:
     """Normalized 1-D Gaussian kernel with radius ceil(3 std), at least 1 cell."""
     radius = max(1, math.ceil(3.0 * std_cells))
@@ -336,7 +344,8 @@ AUTO_CPP_CELLS = 0
 
 def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: int | None = None):
     """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
-    need_image_mean=False, out=None)`` with the same returns.
+    need_image_mean=False, out=None, stats_out=None)`` with the same returns; a ``stats_out``
+    tensor (*B, m, 6) receives the new belief's :func:`statistics_tensor`.
 
     ``kernel`` picks how the step runs:
 
@@ -365,7 +374,7 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: in
         big = cells is None or cells >= AUTO_CPP_CELLS
         kernel = "cpp" if serves and big and belief_cpu.available() else "torch"
     if kernel == "torch":
-        return _named(eager, "torch")
+        return _named(_with_stats(eager, config), "torch")
     if kernel == "cpp":
         if not serves:
             where = "a CPU env" if not cpu else f"the sensor {type(config.sensor).__name__}"
@@ -379,6 +388,7 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: in
         return _named(functools.partial(_run_cpu_kernel, config), "cpp")
     state = {"fn": _inductor_step(config, cpu)}
 
+    @_with_stats_of(config)
     def step(log_belief, robot, z, need_image_mean=False, out=None):
         try:
             return state["fn"](log_belief, robot, z, need_image_mean, out)
@@ -391,6 +401,23 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: in
             return eager(log_belief, robot, z, need_image_mean, out)
 
     return _named(step, "compile")
+
+
+def _with_stats(step, config: KernelConfig):
+    """``step`` with the keyword ``stats_out`` (*B, m, 6): filled with the new belief's
+    :func:`statistics_tensor` (a pass of its own; the C++ kernel makes them in its pass)."""
+
+    def with_stats(log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
+        result = step(log_belief, robot, z, need_image_mean, out)
+        if stats_out is not None:
+            stats_out.copy_(statistics_tensor(result[0], config.area_size))
+        return result
+
+    return with_stats
+
+
+def _with_stats_of(config: KernelConfig):
+    return lambda step: _with_stats(step, config)
 
 
 def _named(step, kernel: str):
@@ -612,7 +639,7 @@ def _run_fused(field_fn, kernel, config, log_belief, robot, z, need_image_mean, 
     return _batch_shaped(new, est, img, log_belief.shape, batch)
 
 
-def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean, out=None):
+def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
     """:func:`measurement_step` through the C++ kernel of :mod:`activeloc.belief_cpu` (CPU).
 
     The field comes from the kernel (the bearing's polynomial atan2 of
@@ -635,7 +662,17 @@ def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean, out=None):
     n, m = lb.shape[0], lb.shape[1]
     new, est, img = _chunk_outputs(lb, need_image_mean, out)
     cells = torch.empty((n, m, 2), dtype=torch.int64)
-    belief_cpu.measure(lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds)
+    stats = None
+    if stats_out is not None:
+        if stats_out.shape != (*batch, m, 6) or not stats_out.is_contiguous():
+            raise ValueError(
+                f"stats_out must be a contiguous tensor of shape {(*batch, m, 6)}, got "
+                f"{tuple(stats_out.shape)}"
+            )
+        stats = stats_out.view(n, m, 6)
+    belief_cpu.measure(
+        lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds, stats=stats
+    )
     if config.estimator == "argmax":
         est = _cell_centres(cells[..., 0], cells[..., 1], config.area_size / lb.shape[-1], lb.dtype)
     else:

@@ -102,16 +102,29 @@ def available() -> bool:
         return False
 
 
-def measure(lb, robot, centres, z, out, cells, image_mean, noise_std, field_kind, periodic):
+def measure(
+    lb, robot, centres, z, out, cells, image_mean, noise_std, field_kind, periodic, stats=None
+):
     """Run the op on a flat batch ``lb`` (n, m, G, G) measured from ``robot`` (n, 2) with ``z``
     (n, m); ``centres`` (G,) are the cell centres along either axis, ``field_kind`` 1 for the
     bearing (polynomial atan2) and 2 for the range (hypot) field. All contiguous float32 CPU
-    tensors. Writes ``out`` (like ``lb``), ``cells`` (the argmax (row, col), int64 (n, m, 2))
-    and ``image_mean`` (n,), unless that is None.
+    tensors. Writes ``out`` (like ``lb``), ``cells`` (the argmax (row, col), int64 (n, m, 2)),
+    ``image_mean`` (n,) and ``stats`` (n, m, 6: the fields of
+    :class:`~activeloc.belief.BeliefStatistics`), each unless it is None.
     """
     load()
-    img = image_mean if image_mean is not None else lb.new_empty(0)
+    empty = lb.new_empty(0)
     scale = -0.5 / float(noise_std) ** 2
     torch.ops.activeloc.measure(
-        lb, robot, centres, z, scale, field_kind, bool(periodic), out, cells, img
+        lb,
+        robot,
+        centres,
+        z,
+        scale,
+        field_kind,
+        bool(periodic),
+        out,
+        cells,
+        image_mean if image_mean is not None else empty,
+        stats if stats is not None else empty,
     )

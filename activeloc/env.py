@@ -175,7 +175,11 @@ class ActiveLocalizationEnv(EnvBase):
     ======================  ==================  ==============================================
 
     With ``error_reference="initial"`` the state also carries ``initial_target_position``
-    (*B, m, 2), the targets at reset.
+    (*B, m, 2), the targets at reset. With ``belief_statistics=True`` the observation has
+    ``belief_statistics`` (*B, m, 6): each target's posterior mean x, mean y, std x, std y, x-y
+    correlation and entropy (nats) of the new belief (:func:`activeloc.belief.statistics`),
+    made in the C++ kernel's pass over the belief (a pass of their own with the other kernels);
+    the observation transforms with ``belief_stats`` read them instead of recomputing them.
 
     Example::
 
@@ -188,7 +192,8 @@ class ActiveLocalizationEnv(EnvBase):
     within float rounding): ``"auto"`` (default: the C++ kernel on the CPU for the bearing and
     range sensors, else the torch step), ``"cpp"``, ``"torch"`` or ``"compile"``
     (``torch.compile``d kernels); see :func:`activeloc.belief.make_measurement_step`.
-    :attr:`belief_kernel` says which one runs. TorchRL's own ``compile=`` (which compiles
+    :attr:`belief_kernel` says which one runs; ``belief_statistics`` (default False, see
+    above). TorchRL's own ``compile=`` (which compiles
     ``step_and_maybe_reset``) and :meth:`eager` work as in any TorchRL env.
     """
 
@@ -203,6 +208,7 @@ class ActiveLocalizationEnv(EnvBase):
         device="cpu",
         seed: int | None = None,
         belief_kernel: str = "auto",
+        belief_statistics: bool = False,
         **kwargs,
     ):
         unknown = set(kwargs) - set(self._param_names)
@@ -224,6 +230,9 @@ class ActiveLocalizationEnv(EnvBase):
         self._kernel = B.KernelConfig(
             self.sensor, p.sigma, p.area_size, p.grid_size, p.estimator, device=self.device
         )
+        if not isinstance(belief_statistics, bool):
+            raise ValueError(f"belief_statistics must be True or False, got {belief_statistics!r}")
+        self.belief_statistics = belief_statistics
         cells = math.prod(batch_size) * p.num_targets * p.grid_size**2
         self._measure_fn = B.make_measurement_step(self._kernel, belief_kernel, cells)
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
@@ -276,6 +285,8 @@ class ActiveLocalizationEnv(EnvBase):
             shape=b,
             device=dev,
         )
+        if self.belief_statistics:
+            self.observation_spec["belief_statistics"] = Unbounded(shape=(*b, m, 6), device=dev)
         if p.error_reference == "initial":
             # State carried through every step, so a partial reset renews it for the reset envs.
             self.observation_spec["initial_target_position"] = Bounded(
@@ -298,14 +309,21 @@ class ActiveLocalizationEnv(EnvBase):
 
     # ------------------------------------------------------------------------------- dynamics
     def _observe(self, log_belief, robot, targets, z, need_image_mean):
-        return self._measure_fn(
+        """The measurement step: (belief, estimate, image mean or None, statistics or None)."""
+        stats = None
+        if self.belief_statistics:
+            shape = (*log_belief.shape[:-2], 6)
+            stats = torch.empty(shape, dtype=log_belief.dtype, device=self.device)
+        new, est, img = self._measure_fn(
             log_belief,
             robot,
             z,
             need_image_mean,
             # The CUDA caching allocator recycles blocks already (and knows about streams).
             self._belief_pool.get(log_belief.shape) if self.device.type == "cpu" else None,
+            stats_out=stats,
         )
+        return new, est, img, stats
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         # TorchRL merges a partial reset ("_reset" mask) into the running state itself, keeping
@@ -317,10 +335,13 @@ class ActiveLocalizationEnv(EnvBase):
         robot = sample_start(targets, p.area_size, p.start_init, self.rng)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
         log_belief = B.uniform_log_belief(b, p.num_targets, p.grid_size, self.device)
+        stats = None
         if p.measure_at_reset:
-            log_belief, est, _ = self._observe(log_belief, robot, targets, z, False)
+            log_belief, est, _, stats = self._observe(log_belief, robot, targets, z, False)
         else:
             est = B.estimate(log_belief, p.area_size, p.estimator)
+            if self.belief_statistics:
+                stats = B.statistics_tensor(log_belief, p.area_size)
         false = torch.zeros((*b, 1), dtype=torch.bool, device=self.device)
         out = TensorDict(
             {
@@ -338,6 +359,8 @@ class ActiveLocalizationEnv(EnvBase):
             batch_size=b,
             device=self.device,
         )
+        if stats is not None:
+            out["belief_statistics"] = stats
         if p.error_reference == "initial":
             out["initial_target_position"] = targets.clone()
         return out
@@ -366,7 +389,7 @@ class ActiveLocalizationEnv(EnvBase):
         if p.predict and self.motion.moving:
             log_belief = B.predict(log_belief, self.motion.step_std, p.area_size)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
-        log_belief, est, img_mean = self._observe(
+        log_belief, est, img_mean, stats = self._observe(
             log_belief, robot, targets, z, self.reward_fn.needs_image_mean
         )
         if p.error_reference == "initial":
@@ -399,6 +422,8 @@ class ActiveLocalizationEnv(EnvBase):
             batch_size=tensordict.batch_size,
             device=self.device,
         )
+        if stats is not None:
+            out["belief_statistics"] = stats
         if p.error_reference == "initial":
             out["initial_target_position"] = initial
         return out

@@ -115,16 +115,19 @@ class _TdTransform(Transform):
 BELIEF_STATS = ("mean_x", "mean_y", "std_x", "std_y", "corr", "entropy")
 
 
-def _belief_stats(log_belief: torch.Tensor, area_size: float, normalize: bool) -> torch.Tensor:
-    """(*B, m, G, G) -> (*B, 6m) in the order of :data:`BELIEF_STATS`, target by target; with
-    ``normalize`` the mean and standard deviations are divided by L and the entropy by
-    ``log G^2``."""
-    st = B.statistics(log_belief, area_size)
-    ent, pos_scale = st.entropy, area_size if normalize else 1.0
+def _belief_stats(td: TensorDictBase, area_size: float, normalize: bool) -> torch.Tensor:
+    """The statistics of ``td``'s ``log_belief`` (*B, m, G, G) -> (*B, 6m) in the order of
+    :data:`BELIEF_STATS`, target by target: ``belief_statistics`` when the env made them
+    (``belief_statistics=True``), else computed here; with ``normalize`` the mean and standard
+    deviations are divided by L and the entropy by ``log G^2``."""
+    log_belief = td["log_belief"]
+    st = td.get("belief_statistics", None)
+    if st is None:
+        st = B.statistics_tensor(log_belief, area_size)
     if normalize:
-        ent = ent / (2.0 * math.log(log_belief.shape[-1]))
-    parts = (st.mean / pos_scale, st.std / pos_scale, st.corr.unsqueeze(-1), ent.unsqueeze(-1))
-    return torch.cat(parts, -1).flatten(-2)
+        scale = st.new_tensor([area_size] * 4 + [1.0, 2.0 * math.log(log_belief.shape[-1])])
+        st = st / scale
+    return st.flatten(-2)
 
 
 def _belief_stats_bounds(m: int, grid: int, area_size: float, normalize: bool):
@@ -251,9 +254,7 @@ class MultimodalObservation(_TdTransform):
         # Division, not multiplication by 1 / L: x <= L then gives x / L <= 1 exactly (spec).
         parts = [pos / pos_scale, meas, est.flatten(-2) / pos_scale]
         if self.belief_stats:
-            parts.append(
-                _belief_stats(next_tensordict["log_belief"], self.area_size, self.normalize)
-            )
+            parts.append(_belief_stats(next_tensordict, self.area_size, self.normalize))
         if self.time_feature:
             parts.append(_time_left(next_tensordict["episode_step"], self.max_steps))
         next_tensordict.set(self.out_keys[0], torch.cat(parts, -1))
@@ -334,7 +335,7 @@ class BeliefStats(_TdTransform):
         self.normalize = bool(normalize)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        stats = _belief_stats(next_tensordict["log_belief"], self.area_size, self.normalize)
+        stats = _belief_stats(next_tensordict, self.area_size, self.normalize)
         next_tensordict.set(self.out_keys[0], stats)
         return next_tensordict
 
@@ -586,7 +587,8 @@ def make_env(
     """
     if obs not in OBS_KINDS:
         raise ValueError(f"obs must be one of {list(OBS_KINDS)}, got {obs!r}")
-    base = ActiveLocalizationEnv(**env_kwargs)
+    # The env makes the statistics in its belief step when the observation needs them.
+    base = ActiveLocalizationEnv(**{"belief_statistics": belief_stats, **env_kwargs})
     p = base.params
     parts = observation_transforms(
         obs,

@@ -115,10 +115,25 @@ ACTIVELOC_FINITE float update_row(float* __restrict dst, const float* __restrict
   return top;
 }
 
-// img += exp(u - peak).
-inline void exp_add_row_generic(float* __restrict img, const float* __restrict u, float peak,
-                         int64_t n) {
-  for (int64_t c = 0; c < n; ++c) img[c] += exp_nonpos(u[c] - peak);
+// Sums over one row of e = exp(v), v = u - peak, for the belief's moments: e, e dx, e dx^2 and
+// e v, with dx the cells' x relative to the peak's.
+struct RowSums {
+  double e = 0.0, ex = 0.0, exx = 0.0, ev = 0.0;
+};
+
+// img += e (unless img is null) and, unless sums is null, the row's sums, over cells [c0, n).
+inline void exp_row_generic(float* __restrict img, const float* __restrict u, float peak,
+                            const float* __restrict dx, RowSums* sums, int64_t c0, int64_t n) {
+  for (int64_t c = c0; c < n; ++c) {
+    const float v = u[c] - peak, e = exp_nonpos(v);
+    if (img != nullptr) img[c] += e;
+    if (sums != nullptr) {
+      sums->e += e;
+      sums->ex += e * dx[c];
+      sums->exx += e * dx[c] * dx[c];
+      sums->ev += e * v;
+    }
+  }
 }
 
 #if defined(__AVX2__) && defined(__FMA__)
@@ -158,24 +173,46 @@ inline void lit_span(const float* __restrict u, float peak, float cut, int64_t n
   *hi = last;
 }
 
-// img += exp(u - peak) on the groups with a cell at or above cut (and the tail).
-inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float cut,
-                        int64_t n) {
+inline double lane_sum(__m256 x) {
+  float lanes[8];
+  _mm256_storeu_ps(lanes, x);
+  double total = 0.0;
+  for (float v : lanes) total += v;
+  return total;
+}
+
+// exp_row_generic on the 8-cell groups with a cell at or above cut (and the tail).
+inline void exp_row(float* __restrict img, const float* __restrict u, float peak, float cut,
+                    const float* __restrict dx, RowSums* sums, int64_t n) {
   int64_t lo, hi;
   lit_span(u, peak, cut, n, &lo, &hi);
   const __m256 vp = _mm256_set1_ps(peak);
+  __m256 ae = _mm256_setzero_ps(), aex = ae, aexx = ae, aev = ae;
   for (int64_t g = lo; g <= hi; g += 8) {
     const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + g), vp);
-    _mm256_storeu_ps(img + g, _mm256_add_ps(_mm256_loadu_ps(img + g), exp8_nonpos(v)));
+    const __m256 e = exp8_nonpos(v);
+    if (img != nullptr) _mm256_storeu_ps(img + g, _mm256_add_ps(_mm256_loadu_ps(img + g), e));
+    if (sums != nullptr) {
+      const __m256 d = _mm256_loadu_ps(dx + g), ed = _mm256_mul_ps(e, d);
+      ae = _mm256_add_ps(ae, e);
+      aex = _mm256_add_ps(aex, ed);
+      aexx = _mm256_fmadd_ps(ed, d, aexx);
+      aev = _mm256_fmadd_ps(e, v, aev);
+    }
   }
-  const int64_t tail = n - n % 8;
-  if (tail < n) exp_add_row_generic(img + tail, u + tail, peak, n - tail);
+  if (sums != nullptr) {
+    sums->e += lane_sum(ae);
+    sums->ex += lane_sum(aex);
+    sums->exx += lane_sum(aexx);
+    sums->ev += lane_sum(aev);
+  }
+  exp_row_generic(img, u, peak, dx, sums, n - n % 8, n);
 }
 
 #else
-inline void exp_add_row(float* __restrict img, const float* __restrict u, float peak, float,
-                        int64_t n) {
-  exp_add_row_generic(img, u, peak, n);
+inline void exp_row(float* __restrict img, const float* __restrict u, float peak, float,
+                    const float* __restrict dx, RowSums* sums, int64_t n) {
+  exp_row_generic(img, u, peak, dx, sums, 0, n);
 }
 
 #endif
@@ -218,7 +255,8 @@ inline void stream_fence() {
 }
 
 // One env's inputs and outputs: log_belief and out (m, G, G), robot (2,), z (m,), cells
-// (m, 2), image_mean (a float, or null when the image is not wanted).
+// (m, 2), image_mean (a float) and stats (m, 6: mean x, mean y, std x, std y, correlation,
+// entropy), each null when not wanted.
 struct Env {
   const float* lb;
   const float* robot;
@@ -226,6 +264,7 @@ struct Env {
   float* out;
   int64_t* cells;
   float* image_mean;
+  float* stats;
 };
 
 struct Problem {
@@ -239,7 +278,8 @@ struct Problem {
 // Per-thread working memory: u (m G^2) and the row maxima (m G), the peaks (m), the field row,
 // and a block of rows for the image and the streamed stores.
 struct Scratch {
-  std::vector<float> u, rowmax, peak, field, img;
+  std::vector<float> u, rowmax, peak, field, img, dx;
+  std::vector<double> moments;  // per target: e, e dx, e dx^2, e dy, e dy^2, e dx dy, e v
 };
 
 inline Scratch& scratch_for(int64_t m, int64_t G) {
@@ -250,6 +290,8 @@ inline Scratch& scratch_for(int64_t m, int64_t G) {
   if (s.peak.size() < static_cast<size_t>(m)) s.peak.resize(m);
   if (s.field.size() < static_cast<size_t>(G)) s.field.resize(G);
   if (s.img.size() < static_cast<size_t>(kBlock * G)) s.img.resize(kBlock * G);
+  if (s.dx.size() < static_cast<size_t>(m * G)) s.dx.resize(m * G);
+  if (s.moments.size() < static_cast<size_t>(7 * m)) s.moments.resize(7 * m);
   return s;
 }
 
@@ -285,32 +327,73 @@ inline void measure_env(const Problem& p, const Env& e) {
   }
   // B: kBlock rows at a time, each target's block of the normalized belief streamed out in
   // one burst (a contiguous span: streaming row by row, or with other work between the stores,
-  // was twice as slow on the project's AMD EPYC), then the image of the block, in L1, summed.
+  // was twice as slow on the project's AMD EPYC), then the image of the block, in L1, summed,
+  // and the moments of each target.
   //
   // The image leaves out the cells below cut: together (m G^2 at most, each < e^cut) they hold
   // less than 2^-24 of the image's sum, which is >= 1 (every peak cell is e^0), so less than its
-  // float32 rounding. Rows with no cell at or above cut are skipped whole.
-  const bool image = e.image_mean != nullptr;
-  const float cut = std::max(kFloor, std::log(std::ldexp(1.0f, -24) / static_cast<float>(p.m * C)));
+  // float32 rounding. Rows with no cell at or above cut are skipped whole. The moments weigh
+  // the far cells by their squared distance, so with them the cut is log(float32 tiny), as in
+  // the torch step.
+  const bool image = e.image_mean != nullptr, stats = e.stats != nullptr;
+  const float cut =
+      stats ? kFloor
+            : std::max(kFloor, std::log(std::ldexp(1.0f, -24) / static_cast<float>(p.m * C)));
   double total = 0.0;
   float brightest = 0.0f;
   float* img = w.img.data();
+  if (stats) {
+    std::fill(w.moments.begin(), w.moments.begin() + 7 * p.m, 0.0);
+    for (int64_t i = 0; i < p.m; ++i)
+      for (int64_t c = 0; c < G; ++c) w.dx[i * G + c] = p.xs[c] - p.xs[e.cells[2 * i + 1]];
+  }
   for (int64_t r0 = 0; r0 < G; r0 += kBlock) {
     const int64_t rows = std::min(kBlock, G - r0), span = rows * G;
     for (int64_t i = 0; i < p.m; ++i)
       stream_shift(e.out + i * C + r0 * G, u + i * C + r0 * G, w.peak[i], span);
-    if (!image) continue;
-    std::fill(img, img + span, 0.0f);
-    for (int64_t i = 0; i < p.m; ++i)
-      for (int64_t r = 0; r < rows; ++r)
-        if (rowmax[i * G + r0 + r] - w.peak[i] >= cut)
-          exp_add_row(img + r * G, u + i * C + (r0 + r) * G, w.peak[i], cut, G);
-    float top = 0.0f;
-    total += sum_and_max(img, span, &top);
-    brightest = top > brightest ? top : brightest;
+    if (!image && !stats) continue;
+    if (image) std::fill(img, img + span, 0.0f);
+    for (int64_t i = 0; i < p.m; ++i) {
+      double* mo = w.moments.data() + 7 * i;
+      for (int64_t r = 0; r < rows; ++r) {
+        if (rowmax[i * G + r0 + r] - w.peak[i] < cut) continue;
+        RowSums sums;
+        exp_row(image ? img + r * G : nullptr, u + i * C + (r0 + r) * G, w.peak[i], cut,
+                w.dx.data() + i * G, stats ? &sums : nullptr, G);
+        if (!stats) continue;
+        const double dy = p.xs[r0 + r] - p.xs[e.cells[2 * i]];
+        mo[0] += sums.e;
+        mo[1] += sums.ex;
+        mo[2] += sums.exx;
+        mo[3] += sums.e * dy;
+        mo[4] += sums.e * dy * dy;
+        mo[5] += sums.ex * dy;
+        mo[6] += sums.ev;
+      }
+    }
+    if (image) {
+      float top = 0.0f;
+      total += sum_and_max(img, span, &top);
+      brightest = top > brightest ? top : brightest;
+    }
   }
-  if (e.image_mean != nullptr)
-    *e.image_mean = static_cast<float>(total / static_cast<double>(C) / brightest);
+  if (image) *e.image_mean = static_cast<float>(total / static_cast<double>(C) / brightest);
+  if (stats)
+    for (int64_t i = 0; i < p.m; ++i) {
+      // Moments about the peak cell, so a belief on one cell has a spread of exactly 0.
+      const double* mo = w.moments.data() + 7 * i;
+      const double z = mo[0], mx = mo[1] / z, my = mo[3] / z;
+      const double vx = std::max(0.0, mo[2] / z - mx * mx), vy = std::max(0.0, mo[4] / z - my * my);
+      const double sx = std::sqrt(vx), sy = std::sqrt(vy), cov = mo[5] / z - mx * my;
+      const double corr = sx * sy > 0.0 ? std::clamp(cov / (sx * sy), -1.0, 1.0) : 0.0;
+      float* out = e.stats + 6 * i;
+      out[0] = static_cast<float>(p.xs[e.cells[2 * i + 1]] + mx);
+      out[1] = static_cast<float>(p.xs[e.cells[2 * i]] + my);
+      out[2] = static_cast<float>(sx);
+      out[3] = static_cast<float>(sy);
+      out[4] = static_cast<float>(corr);
+      out[5] = static_cast<float>(std::log(z) - mo[6] / z);
+    }
 }
 
 }  // namespace activeloc

@@ -22,10 +22,12 @@ void check_float(const at::Tensor& t, const char* name, std::initializer_list<in
 }
 
 // log_belief, out: (n, m, G, G); robot: (n, 2); centres: (G,); z: (n, m); cells: (n, m, 2) int64
-// (row, col); image_mean: (n,) float32, or empty when the image is not wanted.
+// (row, col); image_mean: (n,) float32 and stats: (n, m, 6) float32 (mean x, mean y, std x,
+// std y, correlation, entropy of each target's belief), each empty when not wanted.
 void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Tensor& centres,
              const at::Tensor& z, double scale, int64_t field_kind, bool periodic,
-             const at::Tensor& out, const at::Tensor& cells, const at::Tensor& image_mean) {
+             const at::Tensor& out, const at::Tensor& cells, const at::Tensor& image_mean,
+             const at::Tensor& stats) {
   TORCH_CHECK(log_belief.dim() == 4 && log_belief.size(2) == log_belief.size(3),
               "activeloc::measure: log_belief must be (n, m, G, G), got ", log_belief.sizes());
   const int64_t n = log_belief.size(0), m = log_belief.size(1), G = log_belief.size(2);
@@ -47,6 +49,8 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
               c10::IntArrayRef({n, m, 2}), ", got ", cells.scalar_type(), " ", cells.sizes());
   const bool need_image = image_mean.numel() > 0;
   if (need_image) check_float(image_mean, "image_mean", {n});
+  const bool need_stats = stats.numel() > 0;
+  if (need_stats) check_float(stats, "stats", {n, m, 6});
   const float* lb = log_belief.const_data_ptr<float>();
   float* o = out.mutable_data_ptr<float>();
   TORCH_CHECK(o + n * m * G * G <= lb || lb + n * m * G * G <= o,
@@ -56,12 +60,14 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
   const float* zp = z.const_data_ptr<float>();
   int64_t* cp = cells.mutable_data_ptr<int64_t>();
   float* ip = need_image ? image_mean.mutable_data_ptr<float>() : nullptr;
+  float* sp = need_stats ? stats.mutable_data_ptr<float>() : nullptr;
   const int64_t C = G * G;
   const activeloc::Problem problem{xs, m, G, static_cast<float>(scale), field_kind, periodic};
   at::parallel_for(0, n, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t b = b0; b < b1; ++b)
       activeloc::measure_env(problem, {lb + b * m * C, rb + 2 * b, zp + b * m, o + b * m * C,
-                                       cp + 2 * b * m, need_image ? ip + b : nullptr});
+                                       cp + 2 * b * m, need_image ? ip + b : nullptr,
+                                       need_stats ? sp + 6 * b * m : nullptr});
     activeloc::stream_fence();
   });
 }
@@ -71,8 +77,8 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
 TORCH_LIBRARY(activeloc, lib) {
   lib.def(
       "measure(Tensor log_belief, Tensor robot, Tensor centres, Tensor z, float scale, "
-      "int field_kind, bool periodic, Tensor(a!) out, Tensor(b!) cells, Tensor(c!) image_mean) "
-      "-> ()");
+      "int field_kind, bool periodic, Tensor(a!) out, Tensor(b!) cells, Tensor(c!) image_mean, "
+      "Tensor(d!) stats) -> ()");
 }
 
 TORCH_LIBRARY_IMPL(activeloc, CPU, lib) { lib.impl("measure", &measure); }
