@@ -16,8 +16,8 @@ one read of the belief and one write of the output. See the source's header.
 
 from __future__ import annotations
 
-import functools
 import hashlib
+import logging
 import platform
 import warnings
 from pathlib import Path
@@ -52,28 +52,52 @@ def _cpu_key() -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:10]
 
 
-@functools.lru_cache(maxsize=1)
+_OUTCOME: list = []  # [None] once built and loaded, [BuildError] once a build failed
+
+
 def load() -> None:
     """Build (or load from the cache) the op and register ``torch.ops.activeloc.measure``.
 
-    Raises :class:`BuildError` with the compiler's message when that fails; the outcome is kept
-    for the process, so a failed build is tried once.
+    Raises :class:`BuildError` with the end of the compiler's message when that fails; the
+    outcome is kept for the process, so a failed build is tried once.
     """
-    from torch.utils import cpp_extension
-
+    if _OUTCOME:
+        if _OUTCOME[0] is not None:
+            raise _OUTCOME[0]
+        return
+    cpp_extension = _cpp_extension()
     defines = [f"-DATAN_C{i}={c!r}f" for i, c in enumerate(_ATAN_COEFFS)]
+    # torch rebuilds when the source or the flags change; the header's hash is a flag, so an
+    # edit of the header alone rebuilds too.
+    header = hashlib.sha256(SOURCE.with_name("belief_kernel.h").read_bytes()).hexdigest()[:12]
     try:
         cpp_extension.load(
             name=f"activeloc_belief_{_cpu_key()}",
             sources=[str(SOURCE)],
-            extra_cflags=_FLAGS + defines,
+            extra_cflags=[*_FLAGS, *defines, f"-DACTIVELOC_HEADER={header}"],
             extra_ldflags=["-fopenmp"],
             is_python_module=False,
             verbose=False,
         )
     except Exception as err:  # no compiler, no ninja, a compile error, an unloadable library
-        raise BuildError(f"building the C++ belief kernel ({SOURCE.name}) failed: {err}") from err
+        lines = [line for line in str(err).splitlines() if line.strip()]
+        message = "\n".join(lines[-6:])  # the compiler's last words, not the whole build log
+        _OUTCOME.append(BuildError(f"building the C++ belief kernel failed: {message}"))
+        raise _OUTCOME[0] from err
     _register_fake()
+    _OUTCOME.append(None)
+
+
+def _cpp_extension():
+    # Importing it logs a warning when no CUDA toolkit is found; this build never needs one.
+    log = logging.getLogger("torch.utils.cpp_extension")
+    level = log.level
+    log.setLevel(logging.ERROR)
+    try:
+        from torch.utils import cpp_extension
+    finally:
+        log.setLevel(level)
+    return cpp_extension
 
 
 def _register_fake():

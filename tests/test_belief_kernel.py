@@ -106,7 +106,15 @@ def test_cpp_refuses_cuda_and_auto_takes_torch_there():
 _FAILED_BUILD = """
 import json, warnings
 import torch
+from torch.utils import cpp_extension
 from activeloc import ActiveLocalizationEnv, belief_cpu
+
+attempts = []
+build = cpp_extension.load
+def counted(*args, **kwargs):
+    attempts.append(1)
+    return build(*args, **kwargs)
+cpp_extension.load = counted
 
 def roll(kernel):
     env = ActiveLocalizationEnv(
@@ -130,11 +138,11 @@ same = all(
     torch.equal(r[k], rt[k]) for r in (ra, rb) for k in rt.keys(True, True)
 ) and set(ra.keys(True, True)) == set(rt.keys(True, True))
 print(json.dumps({"warnings": built, "kernels": [a.belief_kernel, b.belief_kernel],
-                  "same": same, "cpp": cpp}))
+                  "same": same, "cpp": cpp, "attempts": len(attempts)}))
 """
 
 
-def test_a_failed_cpp_build_warns_once_and_auto_runs_the_torch_step(tmp_path):
+def test_a_failed_cpp_build_is_tried_once_warns_once_and_auto_runs_the_torch_step(tmp_path):
     # CXX names the compiler torch.utils.cpp_extension calls; one that does not exist fails the
     # build, and an empty extension folder holds no earlier build to load instead.
     env = {**os.environ, "TORCH_EXTENSIONS_DIR": str(tmp_path), "CXX": "/nonexistent/c++"}
@@ -153,6 +161,8 @@ def test_a_failed_cpp_build_warns_once_and_auto_runs_the_torch_step(tmp_path):
     assert out["kernels"] == ["torch", "torch"]
     assert out["same"]
     assert out["cpp"].startswith("BuildError: building the C++ belief kernel")
+    assert out["attempts"] == 1  # a failed build is kept for the process, not retried per env
+    assert len(out["warnings"][0]) < 2000  # the compiler's last lines, not the whole build log
     assert not list(tmp_path.rglob("*.so"))  # nothing was built
 
 
