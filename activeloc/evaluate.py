@@ -307,14 +307,17 @@ def evaluate(cfg: EvalConfig) -> dict:
     """Run ``cfg.episodes`` batched episodes of one policy and return the summary dict.
 
     ``result["config"]`` holds the run's settings and every field of the env's parameters as
-    used (after the conventions).
+    used (after the conventions), with ``belief_kernel`` the kernel that ran (``"auto"``
+    resolved: the C++ and torch steps agree within float rounding, so a near-tie between two
+    cells may break differently and a rerun reproduces the numbers bit for bit only with the
+    same kernel).
     """
     env = make_eval_env(cfg)
     torch.manual_seed(cfg.seed)
     policy = load_policy(cfg.policy, env, cfg.checkpoint, seed=cfg.seed)
     result = summarize(run_episodes(env, policy))
     run = {k: v for k, v in asdict(cfg).items() if k != "env"}
-    result["config"] = {**run, **asdict(env.params)}
+    result["config"] = {**run, "belief_kernel": env.belief_kernel, **asdict(env.params)}
     return result
 
 

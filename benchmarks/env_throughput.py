@@ -49,11 +49,13 @@ C++ kernel was faster at every larger size tried: where ``auto`` should switch t
     python benchmarks/env_throughput.py                        # the full grid (tens of minutes)
     python benchmarks/env_throughput.py --batch 256 --targets 4 --sensor bearing --impl cpp torch
     python benchmarks/env_throughput.py --kernel-sizes --threads 1   # about half a minute
+    python benchmarks/env_throughput.py --quick --env belief_statistics=True  # an env option's cost
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import math
 import os
 import platform
@@ -193,7 +195,7 @@ def _sync(device: str):
 class Ours:
     """One ActiveLocalizationEnv stepped in a loop; each :meth:`measure` returns env-steps/s."""
 
-    def __init__(self, device, sensor, m, B, G, reward, impl, steps, seed=0):
+    def __init__(self, device, sensor, m, B, G, reward, impl, steps, seed=0, extra=None):
         self.env = ActiveLocalizationEnv(
             m,
             sensor,
@@ -203,6 +205,7 @@ class Ours:
             reward=reward,
             seed=seed,
             belief_kernel=impl,
+            **(extra or {}),
         )
         self.device, self.B, self.steps = device, B, steps
         self.gen = torch.Generator(device=device).manual_seed(seed)
@@ -308,7 +311,7 @@ def run_config(args, device, sensor, m, B, rewards, refs):
                 continue  # the C++ kernel serves CPU envs only
             torch._dynamo.reset()  # compile time and recompile limits per configuration
             variants[(impl, reward)] = Ours(
-                device, sensor, m, B, args.grid, reward, impl, args.steps
+                device, sensor, m, B, args.grid, reward, impl, args.steps, extra=args.env
             )
     rates = {key: [] for key in variants}
     for _ in range(args.repeats):
@@ -387,13 +390,32 @@ def _is_headline(row: dict) -> bool:
     return all(row[k] == v for k, v in HEADLINE.items())
 
 
-def print_headline(rows: list[dict], loads: tuple[float, float]):
+def _env_text(extra: dict) -> str:
+    return " ".join(f"{k}={v!r}" for k, v in extra.items())
+
+
+def _env_option(text: str) -> tuple:
+    """``KEY=VALUE`` of ``--env``, the value read as a Python literal when it is one."""
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"--env takes KEY=VALUE, got {text!r}")
+    try:
+        value = ast.literal_eval(value)
+    except (ValueError, SyntaxError):
+        pass  # a plain string, e.g. target_motion=brownian
+    return key, value
+
+
+def print_headline(rows: list[dict], loads: tuple[float, float], extra: dict | None = None):
     """The headline lines (or why there are none) from every table's rows."""
     case = ", ".join(f"{k} = {v}" if k in ("m", "B", "G") else str(v) for k, v in HEADLINE.items())
     cores = os.cpu_count() or 1
     ours = [r for r in rows if _is_headline(r) and r["variant"] == "auto"]
     if not ours:
         print(f"headline ({case}): not run (it needs that case and --impl auto)")
+        return
+    if extra:
+        print(f"headline ({case}): not reported for an env with --env {_env_text(extra)}")
         return
     if max(loads) > cores:
         print(
@@ -572,6 +594,15 @@ def parse_args(argv=None):
     )
     ap.add_argument("--grid", type=int, default=200, help="G (the paper's 200)")
     ap.add_argument(
+        "--env",
+        nargs="+",
+        type=_env_option,
+        default=[],
+        metavar="KEY=VALUE",
+        help="more keywords for every env row, e.g. belief_statistics=True, or "
+        "target_motion=brownian predict=True (the headline is then not reported)",
+    )
+    ap.add_argument(
         "--quick",
         action="store_true",
         help="headline only: cpu, bearing, m=4, B=256, belief and error, 5 steps",
@@ -583,6 +614,7 @@ def parse_args(argv=None):
         "flags do not apply)",
     )
     args = ap.parse_args(argv)
+    args.env = dict(args.env)
     if args.quick:
         args.batch, args.targets, args.sensor = [256], [4], ["bearing"]
         args.device, args.reward, args.steps = args.device or ["cpu"], ["belief", "error"], 5
@@ -614,7 +646,8 @@ def main(argv=None) -> int:
         print(
             f"torch {torch.__version__}, numpy {np.__version__}, {platform.processor() or 'cpu'} x "
             f"{os.cpu_count()}, torch threads {', '.join(map(str, threads))}, {plan}"
-            f"THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE', 'unset')}",
+            f"THP_MEM_ALLOC_ENABLE={os.environ.get('THP_MEM_ALLOC_ENABLE', 'unset')}"
+            + (f", env {_env_text(args.env)}" if args.env else ""),
             flush=True,
         )
         if torch.cuda.is_available():
@@ -633,7 +666,7 @@ def main(argv=None) -> int:
         rows = run_tables(args)
         end_load = _load()
         _print_load("end", end_load)
-        print_headline(rows, (start_load, end_load))
+        print_headline(rows, (start_load, end_load), args.env)
     finally:
         torch.set_num_threads(threads_before)
     return 0

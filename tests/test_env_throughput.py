@@ -162,3 +162,24 @@ def test_kernel_sizes_times_cpp_against_torch_per_size(bench, monkeypatch, capsy
     ]
     assert any(line.startswith("auto picks cpp from AUTO_CPP_CELLS") for line in lines)
     assert any(line.startswith("load at end:") for line in lines)
+
+
+def test_env_options_reach_every_row_and_hold_back_the_headline(bench, monkeypatch, capsys):
+    made = []
+    real = bench.ActiveLocalizationEnv
+
+    def recording(*args, **kwargs):
+        made.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(bench, "ActiveLocalizationEnv", recording)
+    env = ["--env", "belief_statistics=True", "target_motion=brownian", "predict=True"]
+    lines = _run(bench, monkeypatch, capsys, 0.0, "--threads", "1", "--impl", "auto", *env)
+    assert made and all(
+        (k["belief_statistics"], k["target_motion"], k["predict"]) == (True, "brownian", True)
+        for k in made
+    )
+    assert "env belief_statistics=True target_motion='brownian' predict=True" in lines[0]
+    assert any(line.startswith("headline") and "not reported for an env" in line for line in lines)
+    with pytest.raises(SystemExit):
+        bench.parse_args(["--env", "no_value"])

@@ -138,7 +138,16 @@ def test_the_first_distilled_actor_reproduces_its_recorded_row():
     name = DISTILLED[0]
     rec = pretrained.info(name)
     env = {k: rec["env"][k] for k in pretrained.CLI_FIELDS}
+    # Recorded with the torch belief step (the C++ one agrees within rounding, and a near-tie
+    # between cells may break differently, so only the same kernel reproduces it bit for bit).
+    kernel = rec.get("belief_kernel", "torch")
     res = evaluate(
-        EvalConfig(policy="checkpoint", checkpoint=f"pretrained:{name}", env=env, episodes=100)
+        EvalConfig(
+            policy="checkpoint",
+            checkpoint=f"pretrained:{name}",
+            env=env,
+            episodes=100,
+            belief_kernel=kernel,
+        )
     )
     assert res["final_error_mean"] == pytest.approx(rec["final_error_mean"], abs=1e-4)
