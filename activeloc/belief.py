@@ -337,12 +337,9 @@ def measurement_step(
 
 
 BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
-# Belief cells (B m G^2) from which "auto" picks the C++ kernel on the CPU; measured with
-# benchmarks/env_throughput.py --kernel-sizes (the kernel was faster at every size tried).
-AUTO_CPP_CELLS = 0
 
 
-def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: int | None = None):
+def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
     """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
     need_image_mean=False, out=None, stats_out=None)`` with the same returns; a ``stats_out``
     tensor (*B, m, 6) receives the new belief's :func:`statistics_tensor`.
@@ -356,9 +353,10 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: in
     * ``"compile"``: ``torch.compile``d kernels, per chunk of a few envs on the CPU, one for the
       whole batch on other devices (one launch; memory bandwidth is the bound). Falls back to
       the torch step, with a warning, where compiling fails at the first call.
-    * ``"auto"``: on the CPU the C++ op where it serves the sensor and the batch has at least
-      :data:`AUTO_CPP_CELLS` belief cells (``cells``), else the torch step. If the op cannot be
-      built, a warning (once per process) and the torch step.
+    * ``"auto"``: on the CPU the C++ op where it serves the sensor (it was the faster at every
+      size ``benchmarks/env_throughput.py --kernel-sizes`` tried, 1.3x at 2,048 belief cells
+      to 5x at 4e7), else the torch step. If the op cannot be built, a warning (once per
+      process) and the torch step.
 
     Results agree with the torch step within rounding (the bearing field of the C++ and compiled
     paths is :func:`~activeloc.sensors.poly_atan2`).
@@ -371,8 +369,7 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch", cells: in
     if kernel == "auto":
         from activeloc import belief_cpu
 
-        big = cells is None or cells >= AUTO_CPP_CELLS
-        kernel = "cpp" if serves and big and belief_cpu.available() else "torch"
+        kernel = "cpp" if serves and belief_cpu.available() else "torch"
     if kernel == "torch":
         return _named(_with_stats(eager, config), "torch")
     if kernel == "cpp":

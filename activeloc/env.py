@@ -233,8 +233,7 @@ class ActiveLocalizationEnv(EnvBase):
         if not isinstance(belief_statistics, bool):
             raise ValueError(f"belief_statistics must be True or False, got {belief_statistics!r}")
         self.belief_statistics = belief_statistics
-        cells = math.prod(batch_size) * p.num_targets * p.grid_size**2
-        self._measure_fn = B.make_measurement_step(self._kernel, belief_kernel, cells)
+        self._measure_fn = B.make_measurement_step(self._kernel, belief_kernel)
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.

@@ -67,7 +67,6 @@ import numpy as np
 import torch
 
 from activeloc import ActiveLocalizationEnv
-from activeloc.belief import AUTO_CPP_CELLS
 
 HEADLINE = {"device": "cpu", "sensor": "bearing", "m": 4, "B": 256, "G": 200}
 IMPLS = ("auto", "cpp", "torch", "compile")
@@ -549,7 +548,7 @@ def run_kernel_sizes(args) -> list[dict]:
             where = "nowhere (slower at the largest)" if point is None else f"from {point:,} cells"
             print(f"cpp faster at every larger size tried, {label}: {where}", flush=True)
         results += table
-    print(f"auto picks cpp from AUTO_CPP_CELLS = {AUTO_CPP_CELLS:,} cells", flush=True)
+    print("auto picks cpp at every size, wherever it serves the sensor on the CPU", flush=True)
     return results
 
 

@@ -160,7 +160,7 @@ def test_kernel_sizes_times_cpp_against_torch_per_size(bench, monkeypatch, capsy
         "range",
         "both sensors",
     ]
-    assert any(line.startswith("auto picks cpp from AUTO_CPP_CELLS") for line in lines)
+    assert any(line.startswith("auto picks cpp at every size") for line in lines)
     assert any(line.startswith("load at end:") for line in lines)
 
 
