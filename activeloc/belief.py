@@ -400,21 +400,27 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
     return _named(step, "compile")
 
 
-def _with_stats(step, config: KernelConfig):
+class _WithStats:
     """``step`` with the keyword ``stats_out`` (*B, m, 6): filled with the new belief's
-    :func:`statistics_tensor` (a pass of its own; the C++ kernel makes them in its pass)."""
+    :func:`statistics_tensor` (a pass of its own; the C++ kernel makes them in its pass). A
+    class rather than a closure, so that an env holding it pickles."""
 
-    def with_stats(log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
-        result = step(log_belief, robot, z, need_image_mean, out)
+    def __init__(self, step, config: KernelConfig):
+        self.step, self.config = step, config
+
+    def __call__(self, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
+        result = self.step(log_belief, robot, z, need_image_mean, out)
         if stats_out is not None:
-            stats_out.copy_(statistics_tensor(result[0], config.area_size))
+            stats_out.copy_(statistics_tensor(result[0], self.config.area_size))
         return result
 
-    return with_stats
+
+def _with_stats(step, config: KernelConfig):
+    return _WithStats(step, config)
 
 
 def _with_stats_of(config: KernelConfig):
-    return lambda step: _with_stats(step, config)
+    return lambda step: _WithStats(step, config)
 
 
 def _named(step, kernel: str):

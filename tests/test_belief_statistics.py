@@ -113,3 +113,15 @@ def test_observations_are_the_same_with_the_env_statistics_or_without(obs):
 def test_bad_belief_statistics_value_is_refused():
     with pytest.raises(ValueError, match="belief_statistics"):
         ActiveLocalizationEnv(num_targets=2, grid_size=16, belief_statistics="yes")
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_an_env_with_statistics_pickles_for_worker_processes(kernel):
+    import pickle
+
+    env = ActiveLocalizationEnv(
+        num_targets=2, grid_size=16, batch_size=(2,), belief_kernel=kernel, belief_statistics=True
+    )
+    copy = pickle.loads(pickle.dumps(env))
+    assert copy.belief_kernel == kernel
+    assert copy.rollout(3)["next", "belief_statistics"].shape == (2, 3, 2, 6)

@@ -8,6 +8,7 @@
 //   out = u - max(u)                                    (max-normalized log belief)
 //   cell = first maximal cell, row-major                (the argmax estimate)
 //   image = sum_i exp(out_i);  image_mean = mean(image) / max(image)   (when asked)
+//   stats_i = mean, std, correlation and entropy of exp(out_i)         (when asked)
 //
 // Memory traffic is one read of log_belief and one write of out, streamed (non-temporal stores
 // where the CPU has them, so the output's cache lines are never fetched). Each env runs in two
@@ -16,8 +17,9 @@
 //   A. row by row: the field row (in L1, shared by the targets), then u of every target into a
 //      per-thread scratch copy of the env (m G^2 floats, in L2 / L3) and the row's maximum;
 //      then each target's peak and argmax from the row maxima;
-//   B. 16 rows at a time: u - peak of each target streamed to out, then, when the image is
-//      wanted, exp of the rows within reach of the peak summed into the block's image (in L1).
+//   B. 16 rows at a time: u - peak of each target streamed to out, then, when the image or
+//      the statistics are wanted, exp of the rows within reach of the peak, summed into the
+//      block's image (in L1) and into each target's moments.
 //
 // exp is a degree-6 polynomial after the reduction by powers of two (within 2 ulp of torch.exp
 // on [-87, 0]) and atan2 the polynomial of activeloc.sensors.poly_atan2 (coefficients passed in
