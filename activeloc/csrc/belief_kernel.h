@@ -158,19 +158,20 @@ inline __m256 exp8_nonpos(__m256 x) {  // exp_nonpos on 8 lanes, the same steps
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
 
-// The first and last 8-cell group of u - peak with a cell at or above cut, found without a
-// branch per group (one would mispredict at every edge of the belief's support); lo > hi when
-// there is none. The groups cover the first n - n % 8 cells.
+// The first and last 8-cell group of u - peak with a cell at or above cut, scanning in from
+// each end (so a row lit across costs nothing here, and a branch mispredicts once per end);
+// lo > hi when there is none. The groups cover the first n - n % 8 cells.
 inline void lit_span(const float* __restrict u, float peak, float cut, int64_t n, int64_t* lo,
                      int64_t* hi) {
-  const __m256 vp = _mm256_set1_ps(peak), floor = _mm256_set1_ps(cut);
-  int64_t first = n, last = -8;
-  for (int64_t c = 0; c + 8 <= n; c += 8) {
-    const __m256 v = _mm256_sub_ps(_mm256_loadu_ps(u + c), vp);
-    const bool any = _mm256_movemask_ps(_mm256_cmp_ps(v, floor, _CMP_GE_OQ)) != 0;
-    last = any ? c : last;
-    first = any && first == n ? c : first;
-  }
+  const __m256 floor = _mm256_set1_ps(peak + cut);  // u >= peak + cut: at or above cut
+  auto lit = [&](int64_t c) {
+    return _mm256_movemask_ps(_mm256_cmp_ps(_mm256_loadu_ps(u + c), floor, _CMP_GE_OQ)) != 0;
+  };
+  const int64_t end = n - n % 8;
+  int64_t first = 0;
+  while (first < end && !lit(first)) first += 8;
+  int64_t last = end - 8;
+  while (last >= first && !lit(last)) last -= 8;
   *lo = first;
   *hi = last;
 }
