@@ -39,6 +39,7 @@ __all__ = [
     "predict",
     "gaussian_kernel1d",
     "blur_matrix",
+    "make_prediction",
     "KernelConfig",
     "measurement_step",
     "make_measurement_step",
@@ -247,6 +248,39 @@ def predict(log_belief: torch.Tensor, motion_std: float, area_size: float) -> to
     h = normalize(log_belief).exp().reshape(-1, G, G)
     h = torch.matmul(torch.matmul(K, h), K.transpose(0, 1))
     return normalize(h.clamp_min_(_TINY).log_().reshape(shape))
+
+
+def make_prediction(motion_std: float, area_size: float, grid_size: int, kernel: str = "torch"):
+    """:func:`predict` bound to its parameters: ``fn(log_belief, out=None)``.
+
+    ``kernel="cpp"``: the C++ op ``activeloc.predict`` (CPU; the blur as two passes of the
+    kernel's taps instead of two products with the G x G blur matrix), where the kernel's
+    radius is below G (a wider blur mirrors more than once: the torch form); ``out``, a
+    contiguous float32 tensor of the belief's shape, receives it. Any other ``kernel``: the
+    torch form, which ignores ``out``. The two agree within float rounding.
+    """
+    taps = gaussian_kernel1d(motion_std * grid_size / area_size)
+    if kernel == "cpp" and taps.numel() // 2 < grid_size:
+        fn = functools.partial(_predict_cpp, taps)
+        fn.kernel = "cpp"
+        return fn
+    fn = functools.partial(_predict_torch, motion_std, area_size)
+    fn.kernel = "torch"
+    return fn
+
+
+def _predict_torch(motion_std, area_size, log_belief, out=None):
+    return predict(log_belief, motion_std, area_size)
+
+
+def _predict_cpp(taps, log_belief, out=None):
+    from activeloc import belief_cpu
+
+    G = log_belief.shape[-1]
+    lb = log_belief.contiguous()
+    out = _out_for(out, lb).view(lb.shape)
+    belief_cpu.predict(lb.view(-1, G, G), taps, out.view(-1, G, G))
+    return out
 
 
 @functools.lru_cache(maxsize=8)

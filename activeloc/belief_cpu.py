@@ -26,7 +26,7 @@ import torch
 
 from activeloc.sensors import _ATAN_COEFFS
 
-__all__ = ["load", "available", "measure", "BuildError"]
+__all__ = ["load", "available", "measure", "predict", "BuildError"]
 
 SOURCE = Path(__file__).with_name("csrc") / "belief_step.cpp"
 # -fno-trapping-math lets the selects of the atan2 and the clamps vectorize; no code here reads
@@ -152,3 +152,11 @@ def measure(
         image_mean if image_mean is not None else empty,
         stats if stats is not None else empty,
     )
+
+
+def predict(lb, taps, out):
+    """The Bayes prediction of :func:`activeloc.belief.predict` on planes ``lb`` (n, G, G) into
+    ``out`` (n, G, G), with the blur's 1-D kernel ``taps`` (2 r + 1,), r < G. Contiguous
+    float32 CPU tensors."""
+    load()
+    torch.ops.activeloc.predict(lb, taps, out)

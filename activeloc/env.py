@@ -234,10 +234,17 @@ class ActiveLocalizationEnv(EnvBase):
             raise ValueError(f"belief_statistics must be True or False, got {belief_statistics!r}")
         self.belief_statistics = belief_statistics
         self._measure_fn = B.make_measurement_step(self._kernel, belief_kernel)
+        self._predict_fn = None
+        if p.predict and self.motion.moving:
+            G, L = p.grid_size, p.area_size
+            self._predict_fn = B.make_prediction(
+                self.motion.step_std, L, G, self._measure_fn.kernel
+            )
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.
-        self._belief_pool = BufferPool(size=3)
+        # (One more with the prediction: its output is the update's input.)
+        self._belief_pool = BufferPool(size=3 if self._predict_fn is None else 4)
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
@@ -385,8 +392,11 @@ class ActiveLocalizationEnv(EnvBase):
         )
         targets = self.motion.step(tensordict.get("target_position"), p.area_size, self.rng)
         log_belief = tensordict.get("log_belief")
-        if p.predict and self.motion.moving:
-            log_belief = B.predict(log_belief, self.motion.step_std, p.area_size)
+        if self._predict_fn is not None:
+            pool = self._belief_pool if self.device.type == "cpu" else None
+            log_belief = self._predict_fn(
+                log_belief, pool.get(log_belief.shape) if pool is not None else None
+            )
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
         log_belief, est, img_mean, stats = self._observe(
             log_belief, robot, targets, z, self.reward_fn.needs_image_mean

@@ -47,10 +47,11 @@ constexpr int64_t kBlock = 16;    // rows per block of sweep B (16 G floats: who
 // loops the attribute would drop -fno-math-errno, and sqrt would stop them vectorizing.
 #define ACTIVELOC_FINITE __attribute__((optimize("finite-math-only", "no-signed-zeros")))
 
-inline float exp_nonpos(float x) {
-  // x in [-87, 0]: x = k ln2 + r with |r| <= ln2 / 2, exp(x) = 2^k exp(r). The truncation of a
-  // negative number rounds up, so k = ceil(x / ln2 - 1/2), the nearest integer.
-  x = x < kFloor ? kFloor : x;
+// exp(x) for x in [lowest, 0], lowest >= log(float32 tiny); x below lowest is taken as lowest.
+inline float exp_nonpos_from(float x, float lowest) {
+  // x = k ln2 + r with |r| <= ln2 / 2, exp(x) = 2^k exp(r). The truncation of a negative number
+  // rounds up, so k = ceil(x / ln2 - 1/2), the nearest integer (>= -126: a normal 2^k).
+  x = x < lowest ? lowest : x;
   const int k = static_cast<int>(x * 1.44269504088896341f - 0.5f);
   const float kf = static_cast<float>(k);
   float r = x - kf * 0.693145751953125f;  // ln2 in two parts (Cody and Waite)
@@ -64,6 +65,8 @@ inline float exp_nonpos(float x) {
   p = p * r + 1.0f;
   return p * __builtin_bit_cast(float, (k + 127) << 23);
 }
+
+inline float exp_nonpos(float x) { return exp_nonpos_from(x, kFloor); }
 
 // The field of one row: atan2 (kind 1, the polynomial) or hypot (kind 2) of (dy, xs[c] - px).
 inline void field_row(float* __restrict out, const float* __restrict xs, float dy, float px,
@@ -141,8 +144,8 @@ inline void exp_row_generic(float* __restrict img, const float* __restrict u, fl
 #if defined(__AVX2__) && defined(__FMA__)
 // The image's exp in AVX2, 8 cells at a time, skipping the 8-cell groups whose every cell is
 // below cut (see measure_env). The compiler vectorizes every other loop here by itself.
-inline __m256 exp8_nonpos(__m256 x) {  // exp_nonpos on 8 lanes, the same steps
-  x = _mm256_max_ps(x, _mm256_set1_ps(kFloor));
+inline __m256 exp8_from(__m256 x, float lowest) {  // exp_nonpos_from on 8 lanes, the same steps
+  x = _mm256_max_ps(x, _mm256_set1_ps(lowest));
   const __m256 k = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
   __m256 r = _mm256_fnmadd_ps(k, _mm256_set1_ps(0.693145751953125f), x);
@@ -157,6 +160,8 @@ inline __m256 exp8_nonpos(__m256 x) {  // exp_nonpos on 8 lanes, the same steps
   const __m256i e = _mm256_slli_epi32(_mm256_add_epi32(_mm256_cvtps_epi32(k), _mm256_set1_epi32(127)), 23);
   return _mm256_mul_ps(p, _mm256_castsi256_ps(e));
 }
+
+inline __m256 exp8_nonpos(__m256 x) { return exp8_from(x, kFloor); }
 
 // The first and last 8-cell group of u - peak with a cell at or above cut, scanning in from
 // each end (so a row lit across costs nothing here, and a branch mispredicts once per end);
@@ -397,6 +402,211 @@ inline void measure_env(const Problem& p, const Env& e) {
       out[4] = static_cast<float>(corr);
       out[5] = static_cast<float>(std::log(z) - mo[6] / z);
     }
+}
+
+
+// ----------------------------------------------------------------------------- the prediction
+// predict_plane: the Bayes prediction of one target's belief for Brownian motion, as
+// activeloc.belief.predict computes it: h = exp(l - max l), blurred along each axis by the
+// kernel k (2 r + 1 taps, r < G) with the walls' mirror images (cell i's images at -1 - i and
+// 2 G - 1 - i), floored at float32's tiny, back to log and max-normalized. exp gives 0 where
+// torch's would be subnormal: every blurred value below tiny is floored to it all the same.
+
+constexpr float kTinyLog = -87.33654475f;  // log(float32 tiny)
+
+// log(x) for normal x > 0: x = 2^e m with m in [sqrt(1/2), sqrt(2)), log(1 + f) = f - f^2 / 2
+// + f^3 P(f) with f = m - 1 (P fitted on that interval: within 4e-8 of log1p).
+inline float log_pos(float x) {
+  int bits = __builtin_bit_cast(int, x);
+  int e = ((bits >> 23) & 0xff) - 127;
+  float m = __builtin_bit_cast(float, (bits & 0x007fffff) | 0x3f800000);
+  if (m > 1.41421356f) {
+    m *= 0.5f;
+    e += 1;
+  }
+  const float f = m - 1.0f;
+  float p = -0.0810227021574974f;
+  p = p * f + 0.1271267831325531f;
+  p = p * f - 0.12972144782543182f;
+  p = p * f + 0.14202114939689636f;
+  p = p * f - 0.166422501206398f;
+  p = p * f + 0.20001471042633057f;
+  p = p * f - 0.2500029504299164f;
+  p = p * f + 0.333333283662796f;
+  const float f2 = f * f;
+  return (f - 0.5f * f2 + f2 * f * p) + static_cast<float>(e) * 0.693147180559945f;
+}
+
+inline float exp_or_zero(float x) {  // exp(x) for x <= 0, and 0 below log(tiny)
+  const float e = exp_nonpos_from(x, kTinyLog);  // both computed: the loop stays a vector loop
+  return x < kTinyLog ? 0.0f : e;
+}
+
+inline void exp_or_zero_shifted(float* __restrict h, const float* __restrict l, float peak,
+                                int64_t n) {
+  int64_t c = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+  const __m256 vp = _mm256_set1_ps(peak), low = _mm256_set1_ps(kTinyLog);
+  for (; c + 8 <= n; c += 8) {
+    const __m256 x = _mm256_sub_ps(_mm256_loadu_ps(l + c), vp);
+    const __m256 e = exp8_from(x, kTinyLog);
+    _mm256_storeu_ps(h + c, _mm256_and_ps(e, _mm256_cmp_ps(x, low, _CMP_GE_OQ)));
+  }
+#endif
+  for (; c < n; ++c) h[c] = exp_or_zero(l[c] - peak);
+}
+
+inline void floor_log(float* __restrict x, int64_t n) {
+  const float tiny = std::numeric_limits<float>::min();
+  int64_t c = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+  const __m256 vt = _mm256_set1_ps(tiny), one = _mm256_set1_ps(1.0f);
+  const __m256 sqrt2 = _mm256_set1_ps(1.41421356f), half = _mm256_set1_ps(0.5f);
+  for (; c + 8 <= n; c += 8) {  // log_pos on 8 lanes, the same steps
+    const __m256i bits = _mm256_castps_si256(_mm256_max_ps(_mm256_loadu_ps(x + c), vt));
+    __m256 e = _mm256_cvtepi32_ps(
+        _mm256_sub_epi32(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(127)));
+    __m256 m = _mm256_castsi256_ps(_mm256_or_si256(
+        _mm256_and_si256(bits, _mm256_set1_epi32(0x007fffff)), _mm256_set1_epi32(0x3f800000)));
+    const __m256 big = _mm256_cmp_ps(m, sqrt2, _CMP_GT_OQ);
+    m = _mm256_blendv_ps(m, _mm256_mul_ps(m, half), big);
+    e = _mm256_add_ps(e, _mm256_and_ps(big, one));
+    const __m256 f = _mm256_sub_ps(m, one), f2 = _mm256_mul_ps(f, f);
+    __m256 p = _mm256_set1_ps(-0.0810227021574974f);
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.1271267831325531f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.12972144782543182f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.14202114939689636f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.166422501206398f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.20001471042633057f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.2500029504299164f));
+    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.333333283662796f));
+    const __m256 y = _mm256_fmadd_ps(_mm256_mul_ps(f2, f), p,
+                                     _mm256_fnmadd_ps(half, f2, f));
+    _mm256_storeu_ps(x + c, _mm256_fmadd_ps(e, _mm256_set1_ps(0.693147180559945f), y));
+  }
+#endif
+  for (; c < n; ++c) x[c] = log_pos(x[c] > tiny ? x[c] : tiny);
+}
+
+struct PredictScratch {
+  std::vector<float> h, rows, pad;
+  std::vector<const float*> from;
+};
+
+// out[c] = sum_t k[t] x[c + t] for c < n, and out[c] = sum_t k[t] from[t][c]: each output's
+// taps summed in a register, 8 outputs at a time (the compiler vectorizes the taps instead).
+inline void taps_along(float* __restrict out, const float* __restrict x,
+                       const float* __restrict k, int64_t taps, int64_t n) {
+  int64_t c = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+  for (; c + 32 <= n; c += 32) {  // four sums in flight: one alone waits on each FMA's latency
+    __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0;
+    for (int64_t t = 0; t < taps; ++t) {
+      const __m256 kt = _mm256_set1_ps(k[t]);
+      const float* xt = x + c + t;
+      a0 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt), a0);
+      a1 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 8), a1);
+      a2 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 16), a2);
+      a3 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 24), a3);
+    }
+    _mm256_storeu_ps(out + c, a0);
+    _mm256_storeu_ps(out + c + 8, a1);
+    _mm256_storeu_ps(out + c + 16, a2);
+    _mm256_storeu_ps(out + c + 24, a3);
+  }
+  for (; c + 8 <= n; c += 8) {
+    __m256 acc = _mm256_setzero_ps();
+    for (int64_t t = 0; t < taps; ++t)
+      acc = _mm256_fmadd_ps(_mm256_set1_ps(k[t]), _mm256_loadu_ps(x + c + t), acc);
+    _mm256_storeu_ps(out + c, acc);
+  }
+#endif
+  for (; c < n; ++c) {
+    float acc = 0.0f;
+    for (int64_t t = 0; t < taps; ++t) acc += k[t] * x[c + t];
+    out[c] = acc;
+  }
+}
+
+inline void taps_from(float* __restrict out, const float* const* from, const float* __restrict k,
+                      int64_t taps, int64_t n) {
+  int64_t c = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+  for (; c + 32 <= n; c += 32) {
+    __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0;
+    for (int64_t t = 0; t < taps; ++t) {
+      const __m256 kt = _mm256_set1_ps(k[t]);
+      const float* xt = from[t] + c;
+      a0 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt), a0);
+      a1 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 8), a1);
+      a2 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 16), a2);
+      a3 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 24), a3);
+    }
+    _mm256_storeu_ps(out + c, a0);
+    _mm256_storeu_ps(out + c + 8, a1);
+    _mm256_storeu_ps(out + c + 16, a2);
+    _mm256_storeu_ps(out + c + 24, a3);
+  }
+  for (; c + 8 <= n; c += 8) {
+    __m256 acc = _mm256_setzero_ps();
+    for (int64_t t = 0; t < taps; ++t)
+      acc = _mm256_fmadd_ps(_mm256_set1_ps(k[t]), _mm256_loadu_ps(from[t] + c), acc);
+    _mm256_storeu_ps(out + c, acc);
+  }
+#endif
+  for (; c < n; ++c) {
+    float acc = 0.0f;
+    for (int64_t t = 0; t < taps; ++t) acc += k[t] * from[t][c];
+    out[c] = acc;
+  }
+}
+
+inline PredictScratch& predict_scratch(int64_t G, int64_t r) {
+  thread_local PredictScratch s;
+  if (s.h.size() < static_cast<size_t>(G * G)) {
+    s.h.resize(G * G);
+    s.rows.resize(G * G);
+  }
+  if (s.pad.size() < static_cast<size_t>(G + 2 * r)) s.pad.resize(G + 2 * r);
+  return s;
+}
+
+inline int64_t mirror(int64_t i, int64_t G) { return i < 0 ? -1 - i : (i >= G ? 2 * G - 1 - i : i); }
+
+ACTIVELOC_FINITE inline float max_of(const float* __restrict x, int64_t n) {
+  float top = -std::numeric_limits<float>::infinity();
+  for (int64_t c = 0; c < n; ++c) top = x[c] > top ? x[c] : top;
+  return top;
+}
+
+inline void predict_plane(const float* __restrict lb, float* __restrict out,
+                          const float* __restrict k, int64_t r, int64_t G) {
+  PredictScratch& w = predict_scratch(G, r);
+  const int64_t C = G * G, taps = 2 * r + 1;
+  float* h = w.h.data();
+  float* rows = w.rows.data();
+  float* pad = w.pad.data();
+  const float peak = max_of(lb, C);
+  exp_or_zero_shifted(h, lb, peak, C);
+  // Along x: each row padded with its mirror images, then the taps.
+  for (int64_t i = 0; i < G; ++i) {
+    const float* hi = h + i * G;
+    std::memcpy(pad + r, hi, static_cast<size_t>(G) * sizeof(float));
+    for (int64_t j = 0; j < r; ++j) {
+      pad[r - 1 - j] = hi[j];          // cell -1 - j mirrors cell j
+      pad[r + G + j] = hi[G - 1 - j];  // cell G + j mirrors cell G - 1 - j
+    }
+    taps_along(rows + i * G, pad, k, taps, G);
+  }
+  // Along y: row i of the result from rows i - r .. i + r (mirrored), into h.
+  std::vector<const float*>& from = w.from;
+  from.resize(taps);
+  for (int64_t i = 0; i < G; ++i) {
+    for (int64_t t = 0; t < taps; ++t) from[t] = rows + mirror(i + t - r, G) * G;
+    taps_from(h + i * G, from.data(), k, taps, G);
+  }
+  floor_log(h, C);  // log(max(v, tiny)) in place
+  stream_shift(out, h, max_of(h, C), C);
 }
 
 }  // namespace activeloc

@@ -72,6 +72,31 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
   });
 }
 
+// log_belief, out: (n, G, G), one plane each; kernel: (2 r + 1,) float32 with r < G.
+void predict(const at::Tensor& log_belief, const at::Tensor& kernel, const at::Tensor& out) {
+  TORCH_CHECK(log_belief.dim() == 3 && log_belief.size(1) == log_belief.size(2),
+              "activeloc::predict: log_belief must be (n, G, G), got ", log_belief.sizes());
+  const int64_t n = log_belief.size(0), G = log_belief.size(1);
+  check_float(log_belief, "log_belief", {n, G, G});
+  check_float(out, "out", {n, G, G});
+  TORCH_CHECK(kernel.dim() == 1 && kernel.size(0) % 2 == 1,
+              "activeloc::predict: kernel must be 1-D with an odd number of taps, got ",
+              kernel.sizes());
+  const int64_t r = kernel.size(0) / 2;
+  TORCH_CHECK(r < G, "activeloc::predict: the kernel's radius (", r, ") must be below G (", G,
+              ")");
+  check_float(kernel, "kernel", {2 * r + 1});
+  const float* lb = log_belief.const_data_ptr<float>();
+  float* o = out.mutable_data_ptr<float>();
+  TORCH_CHECK(o + n * G * G <= lb || lb + n * G * G <= o,
+              "activeloc::predict: out must not overlap log_belief");
+  const float* k = kernel.const_data_ptr<float>();
+  at::parallel_for(0, n, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b) activeloc::predict_plane(lb + b * G * G, o + b * G * G, k, r, G);
+    activeloc::stream_fence();
+  });
+}
+
 }  // namespace
 
 TORCH_LIBRARY(activeloc, lib) {
@@ -79,6 +104,10 @@ TORCH_LIBRARY(activeloc, lib) {
       "measure(Tensor log_belief, Tensor robot, Tensor centres, Tensor z, float scale, "
       "int field_kind, bool periodic, Tensor(a!) out, Tensor(b!) cells, Tensor(c!) image_mean, "
       "Tensor(d!) stats) -> ()");
+  lib.def("predict(Tensor log_belief, Tensor kernel, Tensor(a!) out) -> ()");
 }
 
-TORCH_LIBRARY_IMPL(activeloc, CPU, lib) { lib.impl("measure", &measure); }
+TORCH_LIBRARY_IMPL(activeloc, CPU, lib) {
+  lib.impl("measure", &measure);
+  lib.impl("predict", &predict);
+}
