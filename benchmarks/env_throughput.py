@@ -582,7 +582,7 @@ def parse_args(argv=None):
         "rows only), torch (the torch step), compile (torch.compile'd kernels); default: auto "
         "torch",
     )
-    ap.add_argument("--steps", type=int, default=10, help="timed env steps per repeat")
+    ap.add_argument("--steps", type=int, help="timed env steps per repeat (default 10; --quick: 5)")
     ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; medians reported")
     ap.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's choice)")
     ap.add_argument(
@@ -604,7 +604,8 @@ def parse_args(argv=None):
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="headline only: cpu, bearing, m=4, B=256, belief and error, 5 steps",
+        help="headline only: cpu, bearing, m=4, B=256, G=200, belief and error, 5 steps "
+        "unless --steps",
     )
     ap.add_argument(
         "--kernel-sizes",
@@ -616,8 +617,10 @@ def parse_args(argv=None):
     args.env = dict(args.env)
     if args.quick:
         args.batch, args.targets, args.sensor = [256], [4], ["bearing"]
-        args.device, args.reward, args.steps = args.device or ["cpu"], ["belief", "error"], 5
+        args.device, args.reward = args.device or ["cpu"], ["belief", "error"]
+        args.steps = args.steps or 5
         args.grid = HEADLINE["G"]
+    args.steps = args.steps or 10
     if args.device is None:
         args.device = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
     if args.batch is None:
