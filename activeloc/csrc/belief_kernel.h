@@ -490,44 +490,11 @@ inline void floor_log(float* __restrict x, int64_t n) {
 
 struct PredictScratch {
   std::vector<float> h, rows, pad;
-  std::vector<const float*> from;
+  std::vector<const float*> along, from;
 };
 
-// out[c] = sum_t k[t] x[c + t] for c < n, and out[c] = sum_t k[t] from[t][c]: each output's
-// taps summed in a register, 8 outputs at a time (the compiler vectorizes the taps instead).
-inline void taps_along(float* __restrict out, const float* __restrict x,
-                       const float* __restrict k, int64_t taps, int64_t n) {
-  int64_t c = 0;
-#if defined(__AVX2__) && defined(__FMA__)
-  for (; c + 32 <= n; c += 32) {  // four sums in flight: one alone waits on each FMA's latency
-    __m256 a0 = _mm256_setzero_ps(), a1 = a0, a2 = a0, a3 = a0;
-    for (int64_t t = 0; t < taps; ++t) {
-      const __m256 kt = _mm256_set1_ps(k[t]);
-      const float* xt = x + c + t;
-      a0 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt), a0);
-      a1 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 8), a1);
-      a2 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 16), a2);
-      a3 = _mm256_fmadd_ps(kt, _mm256_loadu_ps(xt + 24), a3);
-    }
-    _mm256_storeu_ps(out + c, a0);
-    _mm256_storeu_ps(out + c + 8, a1);
-    _mm256_storeu_ps(out + c + 16, a2);
-    _mm256_storeu_ps(out + c + 24, a3);
-  }
-  for (; c + 8 <= n; c += 8) {
-    __m256 acc = _mm256_setzero_ps();
-    for (int64_t t = 0; t < taps; ++t)
-      acc = _mm256_fmadd_ps(_mm256_set1_ps(k[t]), _mm256_loadu_ps(x + c + t), acc);
-    _mm256_storeu_ps(out + c, acc);
-  }
-#endif
-  for (; c < n; ++c) {
-    float acc = 0.0f;
-    for (int64_t t = 0; t < taps; ++t) acc += k[t] * x[c + t];
-    out[c] = acc;
-  }
-}
-
+// out[c] = sum_t k[t] from[t][c] for c < n: each output's taps summed in a register, 32 and
+// then 8 outputs at a time (the compiler would vectorize the taps instead).
 inline void taps_from(float* __restrict out, const float* const* from, const float* __restrict k,
                       int64_t taps, int64_t n) {
   int64_t c = 0;
@@ -589,6 +556,9 @@ inline void predict_plane(const float* __restrict lb, float* __restrict out,
   const float peak = max_of(lb, C);
   exp_or_zero_shifted(h, lb, peak, C);
   // Along x: each row padded with its mirror images, then the taps.
+  std::vector<const float*>& along = w.along;
+  along.resize(taps);
+  for (int64_t t = 0; t < taps; ++t) along[t] = pad + t;
   for (int64_t i = 0; i < G; ++i) {
     const float* hi = h + i * G;
     std::memcpy(pad + r, hi, static_cast<size_t>(G) * sizeof(float));
@@ -596,7 +566,7 @@ inline void predict_plane(const float* __restrict lb, float* __restrict out,
       pad[r - 1 - j] = hi[j];          // cell -1 - j mirrors cell j
       pad[r + G + j] = hi[G - 1 - j];  // cell G + j mirrors cell G - 1 - j
     }
-    taps_along(rows + i * G, pad, k, taps, G);
+    taps_from(rows + i * G, along.data(), k, taps, G);
   }
   // Along y: row i of the result from rows i - r .. i + r (mirrored), into h.
   std::vector<const float*>& from = w.from;
