@@ -125,3 +125,41 @@ def test_an_env_with_statistics_pickles_for_worker_processes(kernel):
     copy = pickle.loads(pickle.dumps(env))
     assert copy.belief_kernel == kernel
     assert copy.rollout(3)["next", "belief_statistics"].shape == (2, 3, 2, 6)
+
+
+def test_the_measure_op_refuses_bad_tensors(cpp_kernel):
+    n, m, G = 2, 3, 8
+    lb = torch.zeros(n, m, G, G)
+    args = dict(
+        robot=torch.zeros(n, 2),
+        centres=B.cell_centers(G, 4.0),
+        z=torch.zeros(n, m),
+        out=torch.empty(n, m, G, G),
+        cells=torch.empty(n, m, 2, dtype=torch.int64),
+        image_mean=torch.empty(0),
+        stats=torch.empty(0),
+    )
+
+    def call(**over):
+        a = {**args, **over}
+        torch.ops.activeloc.measure(
+            over.get("lb", lb), a["robot"], a["centres"], a["z"], -12.5, 1, True, a["out"],
+            a["cells"], a["image_mean"], a["stats"],
+        )  # fmt: skip
+
+    call()  # the good call runs
+    bad = [
+        (dict(lb=lb.double()), "log_belief must be float32"),
+        (dict(lb=lb.transpose(-1, -2)), "log_belief must be contiguous"),
+        (dict(robot=torch.zeros(n, 3)), "robot must have shape"),
+        (dict(z=torch.zeros(n, m + 1)), "z must have shape"),
+        (dict(cells=torch.empty(n, m, 2)), "cells must be a contiguous int64"),
+        (dict(out=lb), "out must not overlap"),
+        (dict(stats=torch.empty(n, m, 5)), "stats must have shape"),
+    ]
+    for over, message in bad:
+        with pytest.raises(RuntimeError, match=message):
+            call(**over)
+    with pytest.raises(RuntimeError, match="field_kind"):
+        torch.ops.activeloc.measure(lb, *list(args.values())[:3], -12.5, 3, True,
+                                    *list(args.values())[3:])  # fmt: skip
