@@ -405,7 +405,7 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
 
         kernel = "cpp" if serves and belief_cpu.available() else "torch"
     if kernel == "torch":
-        return _named(_with_stats(eager, config), "torch")
+        return _named(_WithStats(eager, config), "torch")
     if kernel == "cpp":
         if not serves:
             where = "a CPU env" if not cpu else f"the sensor {type(config.sensor).__name__}"
@@ -419,8 +419,7 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
         return _named(functools.partial(_run_cpu_kernel, config), "cpp")
     state = {"fn": _inductor_step(config, cpu)}
 
-    @_with_stats_of(config)
-    def step(log_belief, robot, z, need_image_mean=False, out=None):
+    def run(log_belief, robot, z, need_image_mean=False, out=None):
         try:
             return state["fn"](log_belief, robot, z, need_image_mean, out)
         except Exception as err:  # e.g. no C++ compiler for inductor at first call
@@ -431,7 +430,8 @@ def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
             step.kernel = "torch"
             return eager(log_belief, robot, z, need_image_mean, out)
 
-    return _named(step, "compile")
+    step = _named(_WithStats(run, config), "compile")
+    return step
 
 
 class _WithStats:
@@ -447,14 +447,6 @@ class _WithStats:
         if stats_out is not None:
             stats_out.copy_(statistics_tensor(result[0], self.config.area_size))
         return result
-
-
-def _with_stats(step, config: KernelConfig):
-    return _WithStats(step, config)
-
-
-def _with_stats_of(config: KernelConfig):
-    return lambda step: _WithStats(step, config)
 
 
 def _named(step, kernel: str):

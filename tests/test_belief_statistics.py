@@ -163,3 +163,22 @@ def test_the_measure_op_refuses_bad_tensors(cpp_kernel):
     with pytest.raises(RuntimeError, match="field_kind"):
         torch.ops.activeloc.measure(lb, *list(args.values())[:3], -12.5, 3, True,
                                     *list(args.values())[3:])  # fmt: skip
+
+
+def test_a_compile_that_fails_at_its_first_call_falls_back_and_says_so(monkeypatch):
+    def failing(*args):
+        raise RuntimeError("no compiler")
+
+    monkeypatch.setattr(B, "_inductor_step", lambda config, cpu: failing)
+    cfg = B.KernelConfig(BearingSensor(), 0.2, 20.0, 16)
+    step = B.make_measurement_step(cfg, "compile")
+    assert step.kernel == "compile"
+    lb, robot, z = B.uniform_log_belief((2,), 1, 16), torch.ones(2, 2), torch.zeros(2, 1)
+    stats = torch.empty(2, 1, 6)
+    with pytest.warns(UserWarning, match="torch.compile failed"):
+        got = step(lb, robot, z, True, stats_out=stats)
+    assert step.kernel == "torch"
+    want = B.measurement_step(cfg, lb, robot, z, True)
+    for a, b in zip(got, want, strict=True):
+        assert torch.equal(a, b)
+    assert torch.equal(stats, B.statistics_tensor(want[0], 20.0))
