@@ -278,7 +278,7 @@ def _predict_cpp(taps, log_belief, out=None):
 
     G = log_belief.shape[-1]
     lb = log_belief.contiguous()
-    out = _out_for(out, lb).view(lb.shape)
+    out = _out_for(out, lb)
     belief_cpu.predict(lb.view(-1, G, G), taps, out.view(-1, G, G))
     return out
 

@@ -243,8 +243,9 @@ class ActiveLocalizationEnv(EnvBase):
         # Output beliefs on the CPU come from a small pool of buffers nothing else holds (see
         # activeloc.buffers): a fresh belief-sized tensor (164 MB at B = 256, m = 4, G = 200)
         # costs its page faults at every step.
-        # (One more with the prediction: its output is the update's input.)
-        self._belief_pool = BufferPool(size=3 if self._predict_fn is None else 4)
+        # (One more where the C++ prediction writes into one: its output is the update's input.)
+        self._predict_into_pool = self._predict_fn is not None and self._predict_fn.kernel == "cpp"
+        self._belief_pool = BufferPool(size=4 if self._predict_into_pool else 3)
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
@@ -393,10 +394,9 @@ class ActiveLocalizationEnv(EnvBase):
         targets = self.motion.step(tensordict.get("target_position"), p.area_size, self.rng)
         log_belief = tensordict.get("log_belief")
         if self._predict_fn is not None:
-            pool = self._belief_pool if self.device.type == "cpu" else None
-            log_belief = self._predict_fn(
-                log_belief, pool.get(log_belief.shape) if pool is not None else None
-            )
+            # Only the C++ prediction writes into a pooled buffer; the torch form makes its own.
+            out = self._belief_pool.get(log_belief.shape) if self._predict_into_pool else None
+            log_belief = self._predict_fn(log_belief, out)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
         log_belief, est, img_mean, stats = self._observe(
             log_belief, robot, targets, z, self.reward_fn.needs_image_mean
