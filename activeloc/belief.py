@@ -42,6 +42,7 @@ __all__ = [
     "make_prediction",
     "KernelConfig",
     "measurement_step",
+    "sensing_measurement_step",
     "make_measurement_step",
     "BELIEF_KERNELS",
 ]
@@ -370,6 +371,55 @@ def measurement_step(
     return _run_chunks(_measure_chunk, None, config, log_belief, robot, z, need_image_mean, out)
 
 
+def sensing_measurement_step(
+    config: KernelConfig,
+    log_belief: torch.Tensor,
+    robot: torch.Tensor,
+    z: torch.Tensor,
+    detected: torch.Tensor,
+    detection: torch.Tensor,
+    need_image_mean: bool = False,
+    out: torch.Tensor | None = None,
+):
+    """:func:`measurement_step` with detections and misses (worlds of :mod:`activeloc.world`).
+
+    ``detected`` (*B, m) says which targets gave a measurement, ``detection`` (*B, G, G) is
+    each cell's detection probability ``q(v) = p_d(|v - p|) visible(v)`` from ``robot``. A
+    detected target's belief is multiplied by ``q(v) f(z | v)``, a missed one's by ``1 - q(v)``
+    (both floored at :data:`activeloc.world.SENSING_FLOOR`; ``z`` of a missed target is
+    ignored). Returns what :func:`measurement_step` returns.
+    """
+    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
+    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
+    det = detected.expand(*batch, m).reshape(n, m)
+    q = detection.expand(*batch, G, G).reshape(n, G, G)
+    new, est, img = _chunk_outputs(lb, need_image_mean, out)
+    for s in _chunks(n, m * G * G, lb.device):
+        new[s], est[s], img_s = _sense_chunk(
+            config, lb[s], robots[s], zs[s], det[s], q[s], need_image_mean
+        )
+        if img is not None:
+            img[s] = img_s
+    return _batch_shaped(new, est, img, log_belief.shape, batch)
+
+
+def _sense_chunk(config: KernelConfig, lb, robot, z, detected, q, need_image_mean):
+    """One chunk of :func:`sensing_measurement_step`: (n, m, G, G) and its per-env planes."""
+    from activeloc.world import sensing_log_factors
+
+    log_det, log_miss = sensing_log_factors(q)  # (n, G, G) each
+    r = config.sensor.squared_residual(config.field(robot).unsqueeze(-3), z[..., None, None])
+    detect = r.mul_(-0.5 / config.noise_std**2).add_(log_det.unsqueeze(-3))
+    u = lb + torch.where(detected[..., None, None], detect, log_miss.unsqueeze(-3))
+    row, col, peak = _argmax_cells(u)
+    u.sub_(peak[..., None, None])
+    if config.estimator == "argmax":
+        est = _cell_centres(row, col, config.area_size / lb.shape[-1], lb.dtype)
+    else:
+        est = estimate(u, config.area_size, config.estimator)
+    return u, est, (_image_mean(u) if need_image_mean else None)
+
+
 BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
 
 
@@ -442,8 +492,15 @@ class _WithStats:
     def __init__(self, step, config: KernelConfig):
         self.step, self.config = step, config
 
-    def __call__(self, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
-        result = self.step(log_belief, robot, z, need_image_mean, out)
+    def __call__(
+        self, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None, sensing=None
+    ):
+        if sensing is None:
+            result = self.step(log_belief, robot, z, need_image_mean, out)
+        else:
+            result = sensing_measurement_step(
+                self.config, log_belief, robot, z, *sensing, need_image_mean, out
+            )
         if stats_out is not None:
             stats_out.copy_(statistics_tensor(result[0], self.config.area_size))
         return result
@@ -668,7 +725,9 @@ def _run_fused(field_fn, kernel, config, log_belief, robot, z, need_image_mean, 
     return _batch_shaped(new, est, img, log_belief.shape, batch)
 
 
-def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None):
+def _run_cpu_kernel(
+    config, log_belief, robot, z, need_image_mean=False, out=None, stats_out=None, sensing=None
+):
     """:func:`measurement_step` through the C++ kernel of :mod:`activeloc.belief_cpu` (CPU).
 
     The field comes from the kernel (the bearing's polynomial atan2 of
@@ -677,6 +736,10 @@ def _run_cpu_kernel(config, log_belief, robot, z, need_image_mean=False, out=Non
     """
     from activeloc import belief_cpu
 
+    if sensing is not None:  # PROVISIONAL: the C++ op does not take detections yet
+        return _WithStats(None, config)(
+            log_belief, robot, z, need_image_mean, out, stats_out, sensing=sensing
+        )
     kinds = _kernel_kinds(config.sensor)
     if kinds is None:
         raise ValueError(f"the CPU kernel has no field and residual for {config.sensor!r}")

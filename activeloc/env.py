@@ -17,6 +17,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from activeloc import belief as B
+from activeloc import world as W
 from activeloc.buffers import BufferPool
 from activeloc.dynamics import (
     START_INITS,
@@ -47,6 +48,8 @@ AUTHORS_CONVENTIONS = {"estimator": "corner", "measure_at_reset": False, "clamp_
 # delta, which reproduces the paper's Table II; the released env passes 0.25, likely changed
 # later), and their eval.py measures every error against the positions read at reset.
 AUTHORS_MOVING_CONVENTIONS = {"target_motion_variance": 0.01, "error_reference": "initial"}
+# Draws of a target or start position before the free space counts as too small.
+_FREE_SPACE_TRIES = 100
 # Bytes one env-step may hold per belief cell: the input and output beliefs plus one plane of
 # temporaries; used to refuse grids that cannot fit before anything is allocated.
 _WORKING_COPIES = 3
@@ -77,6 +80,15 @@ class EnvParams:
     # "current" positions, or their "initial" ones at reset (the authors' eval.py). Equal for
     # static targets.
     error_reference: str = "current"
+    # Worlds with obstacles and limited sensing (activeloc.world); every option off by default,
+    # and with all of them off the env is the empty square, step for step.
+    num_obstacles: int = 0  # discs of a random forest, drawn per episode
+    obstacle_radius: tuple[float, float] = (0.4, 1.0)  # the forest's radius range (lo, hi)
+    max_range: float | None = None  # targets farther than this are not seen
+    fov: float | None = None  # field of view (radians, around the heading) in (0, 2 pi]
+    line_of_sight: bool = False  # a disc between the robot and a target hides it
+    detection_prob: float = 1.0  # p_d of a seen target in [0, 1] (at distance 0 with a decay)
+    detection_decay: float | None = None  # p_d(d) = detection_prob * exp(-d / decay)
 
     def __post_init__(self):
         def fail(name, allowed):
@@ -122,6 +134,44 @@ class EnvParams:
                 fail(name, f"one of {sorted(allowed)}")
         if self.target_motion == "brownian":
             BrownianTargets(self.target_motion_variance)  # validates the variance
+        if isinstance(self.num_obstacles, bool) or not isinstance(self.num_obstacles, int):
+            fail("num_obstacles", "an integer >= 0")
+        if self.num_obstacles < 0:
+            fail("num_obstacles", "an integer >= 0")
+        radius = self.obstacle_radius
+        if (
+            not isinstance(radius, (tuple, list))
+            or len(radius) != 2
+            or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in radius)
+            or not 0 < radius[0] <= radius[1]
+        ):
+            fail("obstacle_radius", "a pair (lo, hi) of finite numbers with 0 < lo <= hi")
+        object.__setattr__(self, "obstacle_radius", (float(radius[0]), float(radius[1])))
+        for name in ("max_range", "detection_decay"):
+            v = getattr(self, name)
+            bad = not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+            if v is not None and bad:
+                fail(name, "None (off) or a finite number > 0")
+        if self.fov is not None and (
+            not isinstance(self.fov, (int, float)) or not 0 < self.fov <= 2 * math.pi
+        ):
+            fail("fov", "None (all around) or a number in (0, 2 pi]")
+        if not isinstance(self.line_of_sight, bool):
+            fail("line_of_sight", "True or False")
+        p_d = self.detection_prob
+        if not isinstance(p_d, (int, float)) or not 0 <= p_d <= 1:
+            fail("detection_prob", "a number in [0, 1]")
+
+    @property
+    def limited_sensing(self) -> bool:
+        """Whether a target can go unseen (range, field of view, line of sight or p_d < 1)."""
+        return (
+            self.max_range is not None
+            or self.fov is not None
+            or self.line_of_sight
+            or self.detection_prob < 1
+            or self.detection_decay is not None
+        )
 
     @property
     def sigma(self) -> float:
@@ -209,6 +259,8 @@ class ActiveLocalizationEnv(EnvBase):
         seed: int | None = None,
         belief_kernel: str = "auto",
         belief_statistics: bool = False,
+        obstacles: torch.Tensor | None = None,
+        occupancy_grid: torch.Tensor | None = None,
         **kwargs,
     ):
         unknown = set(kwargs) - set(self._param_names)
@@ -222,6 +274,12 @@ class ActiveLocalizationEnv(EnvBase):
         super().__init__(device=device, batch_size=batch_size)
         self._check_memory()
         p = self.params
+        self._fixed_discs = self._given_discs(obstacles, occupancy_grid)
+        self.world = p.num_obstacles > 0 or self._fixed_discs is not None or p.limited_sensing
+        if self._fixed_discs is not None:
+            self.num_discs = self._fixed_discs.shape[-2]
+        else:
+            self.num_discs = p.num_obstacles
         self.sensor = make_sensor(p.sensor)
         self.motion = TARGET_MOTIONS[p.target_motion](
             **({"variance": p.target_motion_variance} if p.target_motion == "brownian" else {})
@@ -246,6 +304,7 @@ class ActiveLocalizationEnv(EnvBase):
         # (One more where the C++ prediction writes into one: its output is the update's input.)
         self._predict_into_pool = self._predict_fn is not None and self._predict_fn.kernel == "cpp"
         self._belief_pool = BufferPool(size=4 if self._predict_into_pool else 3)
+        self._cells = None  # the cell centres as points, for the world's detection planes
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
@@ -257,6 +316,49 @@ class ActiveLocalizationEnv(EnvBase):
         return self._measure_fn.kernel
 
     # ----------------------------------------------------------------------------------- set-up
+    def _given_discs(self, obstacles, occupancy_grid):
+        """User-given obstacles as discs (*B or nothing, K, 3) on the env's device, or None."""
+        p, b = self.params, self.batch_size
+        if obstacles is None and occupancy_grid is None:
+            return None
+        if p.num_obstacles > 0:
+            raise ValueError(
+                "give either num_obstacles (a random forest per episode) or obstacles / "
+                "occupancy_grid (fixed ones), not both"
+            )
+        if obstacles is not None and occupancy_grid is not None:
+            raise ValueError("give obstacles (discs) or occupancy_grid, not both")
+        if occupancy_grid is not None:
+            grid = torch.as_tensor(occupancy_grid, device=self.device)
+            if grid.dtype != torch.bool or grid.dim() < 2 or grid.shape[-1] != grid.shape[-2]:
+                raise ValueError(
+                    f"occupancy_grid must be a bool tensor (G, G) or (*batch_size, G, G), got "
+                    f"{grid.dtype} {tuple(grid.shape)}"
+                )
+            if grid.dim() > 2 and grid.shape[:-2] != b:
+                raise ValueError(
+                    f"occupancy_grid of shape {tuple(grid.shape)} has a batch shape other than "
+                    f"batch_size={tuple(b)}"
+                )
+            flat = grid.reshape(-1, *grid.shape[-2:])
+            if bool(flat.flatten(1).all(-1).any()):
+                raise ValueError("occupancy_grid covers the whole area: no free space is left")
+            per_env = [W.discs_from_occupancy(g, p.area_size) for g in flat]
+            k = max(d.shape[0] for d in per_env)
+            discs = torch.zeros((flat.shape[0], k, 3), device=self.device)
+            for i, d in enumerate(per_env):
+                discs[i, : d.shape[0]] = d
+            return discs.reshape(*grid.shape[:-2], k, 3)
+        discs = torch.as_tensor(obstacles, dtype=torch.float32, device=self.device)
+        if discs.dim() < 2 or discs.shape[-1] != 3 or (discs.dim() > 2 and discs.shape[:-2] != b):
+            raise ValueError(
+                f"obstacles must be discs (x, y, radius) of shape (K, 3) or (*batch_size, K, 3), "
+                f"got {tuple(discs.shape)}"
+            )
+        if not bool(torch.isfinite(discs).all()) or bool((discs[..., 2] < 0).any()):
+            raise ValueError("obstacles must be finite with radius >= 0 (the third column)")
+        return discs
+
     def _check_memory(self):
         p = self.params
         need = _WORKING_COPIES * belief_nbytes(self.batch_size, p.num_targets, p.grid_size)
@@ -299,6 +401,19 @@ class ActiveLocalizationEnv(EnvBase):
             self.observation_spec["initial_target_position"] = Bounded(
                 0.0, L, shape=(*b, m, 2), device=dev
             )
+        if self.world:
+            flag = dict(dtype=torch.bool, device=dev)
+            self.observation_spec.update(
+                {
+                    "obstacles": Unbounded(shape=(*b, self.num_discs, 3), device=dev),
+                    "occupancy": Categorical(2, shape=(*b, G, G), **flag),
+                    "robot_heading": Bounded(-math.pi, math.pi, shape=(*b, 1), device=dev),
+                    "detected": Categorical(2, shape=(*b, m), **flag),
+                    "steps_since_detection": Bounded(
+                        0, p.max_steps + 1, shape=(*b, m), dtype=torch.int64, device=dev
+                    ),
+                }
+            )
         self.action_spec = Bounded(-math.pi, math.pi, shape=(*b, 1), device=dev)
         self.reward_spec = Unbounded(shape=(*b, 1), device=dev)
         self.done_spec = Composite(
@@ -315,8 +430,11 @@ class ActiveLocalizationEnv(EnvBase):
         self.rng.manual_seed(int(seed))
 
     # ------------------------------------------------------------------------------- dynamics
-    def _observe(self, log_belief, robot, targets, z, need_image_mean):
-        """The measurement step: (belief, estimate, image mean or None, statistics or None)."""
+    def _observe(self, log_belief, robot, targets, z, need_image_mean, sensing=None):
+        """The measurement step: (belief, estimate, image mean or None, statistics or None).
+
+        ``sensing``: None (every target measured) or (detected (*B, m), detection probability of
+        every cell (*B, G, G)), see :func:`activeloc.belief.sensing_measurement_step`."""
         stats = None
         if self.belief_statistics:
             shape = (*log_belief.shape[:-2], 6)
@@ -329,22 +447,86 @@ class ActiveLocalizationEnv(EnvBase):
             # The CUDA caching allocator recycles blocks already (and knows about streams).
             self._belief_pool.get(log_belief.shape) if self.device.type == "cpu" else None,
             stats_out=stats,
+            **({} if sensing is None else {"sensing": sensing}),
         )
         return new, est, img, stats
+
+    # ------------------------------------------------------------------------------ the world
+    def _draw_discs(self):
+        p, b = self.params, self.batch_size
+        if self._fixed_discs is not None:
+            return self._fixed_discs.expand(*b, *self._fixed_discs.shape[-2:]).clone()
+        return W.sample_discs(
+            b, p.num_obstacles, p.obstacle_radius, p.area_size, self.rng, self.device
+        )
+
+    def _free(self, draw, discs, what):
+        """``draw()`` again where it landed inside an obstacle, until nothing does."""
+        x = draw()
+        for _ in range(_FREE_SPACE_TRIES):
+            bad = W.inside_any(x.reshape(*discs.shape[:-2], -1, 2), discs).reshape(x.shape[:-1])
+            if not bool(bad.any()):
+                return x
+            x = torch.where(bad.unsqueeze(-1), draw(), x)
+        p = self.params
+        raise ValueError(
+            f"no free space found for the {what} in {_FREE_SPACE_TRIES} draws: the obstacles "
+            f"(num_obstacles={p.num_obstacles}, obstacle_radius={p.obstacle_radius}, or the "
+            f"given ones) cover (nearly) all of it; use fewer or smaller obstacles"
+        )
+
+    def _detection(self, robot, heading, discs):
+        """q(v) = p_d(|v - p|) visible(v) of every cell (*B, G, G), a few envs at a time."""
+        p = self.params
+        G = p.grid_size
+        if self._cells is None:
+            self._cells = W.cell_points(G, p.area_size, self.device)
+        b = robot.shape[:-1]
+        r, h, d = robot.reshape(-1, 2), heading.reshape(-1), discs.reshape(-1, *discs.shape[-2:])
+        out = torch.empty((r.shape[0], G * G), device=self.device)
+        step = max(1, (1 << 18) // (G * G))
+        for s in range(0, r.shape[0], step):
+            sl = slice(s, s + step)
+            cells = self._cells.expand(r[sl].shape[0], G * G, 2)
+            out[sl] = self._detection_probability(r[sl], cells, h[sl], d[sl])
+        return out.reshape(*b, G, G)
+
+    def _detection_probability(self, robot, points, heading, discs):
+        """p_d(distance) visible(point) of points (*B, n, 2) -> (*B, n)."""
+        p = self.params
+        seen = W.visible(robot, points, heading, discs, p.max_range, p.fov, p.line_of_sight)
+        dist = (points - robot.unsqueeze(-2)).norm(dim=-1)
+        return W.detection_probability(dist, p.detection_prob, p.detection_decay) * seen
+
+    def _sense(self, robot, heading, targets, discs, z):
+        """Which targets are detected (*B, m) and the sensing argument of :meth:`_observe`."""
+        p = self.params
+        if not p.limited_sensing:
+            return torch.ones(z.shape, dtype=torch.bool, device=self.device), None
+        q_targets = self._detection_probability(robot, targets, heading, discs)
+        u = torch.rand(q_targets.shape, generator=self.rng, device=self.device)
+        detected = u < q_targets
+        return detected, (detected, self._detection(robot, heading, discs))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         # TorchRL merges a partial reset ("_reset" mask) into the running state itself, keeping
         # the other envs untouched; a fresh episode is drawn here for the whole batch.
         p, b = self.params, self.batch_size
+        if self.world:
+            return self._reset_world()
         targets = sample_targets(
             b, p.num_targets, p.area_size, p.target_init, self.rng, self.device
         )
         robot = sample_start(targets, p.area_size, p.start_init, self.rng)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
         log_belief = B.uniform_log_belief(b, p.num_targets, p.grid_size, self.device)
+        return self._reset_out(log_belief, robot, targets, z)
+
+    def _reset_out(self, log_belief, robot, targets, z, sensing=None, extra=None):
+        p, b = self.params, self.batch_size
         stats = None
         if p.measure_at_reset:
-            log_belief, est, _, stats = self._observe(log_belief, robot, targets, z, False)
+            log_belief, est, _, stats = self._observe(log_belief, robot, targets, z, False, sensing)
         else:
             est = B.estimate(log_belief, p.area_size, p.estimator)
             if self.belief_statistics:
@@ -370,7 +552,38 @@ class ActiveLocalizationEnv(EnvBase):
             out["belief_statistics"] = stats
         if p.error_reference == "initial":
             out["initial_target_position"] = targets.clone()
+        if extra is not None:
+            out.update(extra)
         return out
+
+    def _reset_world(self):
+        p, b = self.params, self.batch_size
+        G, L, m = p.grid_size, p.area_size, p.num_targets
+        discs = self._draw_discs()
+        targets = self._free(
+            lambda: sample_targets(b, m, L, p.target_init, self.rng, self.device), discs, "targets"
+        )
+        robot = self._free(
+            lambda: sample_start(targets, L, p.start_init, self.rng), discs, "robot's start"
+        )
+        # The robot starts facing the area's centre (what a field of view sees at reset).
+        to_centre = 0.5 * L - robot
+        heading = torch.atan2(to_centre[..., 1], to_centre[..., 0])
+        occupied = W.occupancy(discs, G, L)
+        prior = W.free_log_prior(occupied).unsqueeze(-3).expand(*b, m, G, G).contiguous()
+        z = self.sensor.measure(robot, targets, p.sigma, self.rng)
+        detected, sensing = self._sense(robot, heading, targets, discs, z)
+        if not p.measure_at_reset:
+            detected = torch.zeros_like(detected)
+        extra = {
+            "obstacles": discs,
+            "occupancy": occupied,
+            "robot_heading": heading.unsqueeze(-1),
+            "detected": detected,
+            "steps_since_detection": (~detected).long(),
+        }
+        z = torch.where(detected, z, 0.0)
+        return self._reset_out(prior, robot, targets, z, sensing, extra)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         p = self.params
@@ -385,21 +598,34 @@ class ActiveLocalizationEnv(EnvBase):
         elif not finite:
             raise ValueError("action (heading, radians) must be finite; got NaN or inf")
         heading = wrap_angle(action[..., 0])
-        robot = move_robot(
-            tensordict.get("robot_position"),
-            heading,
-            p.step_size,
-            p.area_size if p.clamp_robot else None,
-        )
-        targets = self.motion.step(tensordict.get("target_position"), p.area_size, self.rng)
+        walls = p.area_size if p.clamp_robot else None
+        previous = tensordict.get("target_position")
+        if self.world:
+            discs = tensordict.get("obstacles")
+            robot = W.move_robot_blocked(
+                tensordict.get("robot_position"), heading, p.step_size, discs, walls
+            )
+        else:
+            robot = move_robot(tensordict.get("robot_position"), heading, p.step_size, walls)
+        targets = self.motion.step(previous, p.area_size, self.rng)
+        if self.world and self.motion.moving:  # a move into an obstacle is not made
+            blocked = W.inside_any(targets, discs).unsqueeze(-1)
+            targets = torch.where(blocked, previous, targets)
         log_belief = tensordict.get("log_belief")
         if self._predict_fn is not None:
             # Only the C++ prediction writes into a pooled buffer; the torch form makes its own.
             out = self._belief_pool.get(log_belief.shape) if self._predict_into_pool else None
             log_belief = self._predict_fn(log_belief, out)
+            if self.world:  # the blurred mass that entered an obstacle is taken back out
+                free = W.free_log_prior(tensordict.get("occupancy")).unsqueeze(-3)
+                log_belief = log_belief.add_(free)
         z = self.sensor.measure(robot, targets, p.sigma, self.rng)
+        sensing = None
+        if self.world:
+            detected, sensing = self._sense(robot, heading, targets, discs, z)
+            z = torch.where(detected, z, 0.0)
         log_belief, est, img_mean, stats = self._observe(
-            log_belief, robot, targets, z, self.reward_fn.needs_image_mean
+            log_belief, robot, targets, z, self.reward_fn.needs_image_mean, sensing
         )
         if p.error_reference == "initial":
             initial = tensordict.get("initial_target_position")
@@ -435,4 +661,17 @@ class ActiveLocalizationEnv(EnvBase):
             out["belief_statistics"] = stats
         if p.error_reference == "initial":
             out["initial_target_position"] = initial
+        if self.world:
+            since = tensordict.get("steps_since_detection") + 1
+            out.update(
+                {
+                    "obstacles": discs,
+                    "occupancy": tensordict.get("occupancy"),
+                    "robot_heading": heading.unsqueeze(-1),
+                    "detected": detected,
+                    "steps_since_detection": torch.where(detected, 0, since).clamp_max(
+                        p.max_steps + 1
+                    ),
+                }
+            )
         return out
