@@ -423,6 +423,15 @@ def _sense_chunk(config: KernelConfig, lb, robot, z, detected, q, need_image_mea
 BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
 
 
+def make_detection(sensing, grid_size: int, area_size: float, kernel: str = "torch"):
+    """Every cell's detection probability ``q(v)``: ``fn(robot (*B, 2), heading (*B,),
+    discs (*B, K, 3)) -> (*B, G, G)`` (:func:`activeloc.world.detection_plane`)."""
+    from activeloc.world import detection_plane
+
+    fn = functools.partial(detection_plane, sensing, grid_size=grid_size, area_size=area_size)
+    return _named(fn, "torch")
+
+
 def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
     """:func:`measurement_step` bound to ``config``: ``step(log_belief, robot, z,
     need_image_mean=False, out=None, stats_out=None)`` with the same returns; a ``stats_out``

@@ -304,7 +304,10 @@ class ActiveLocalizationEnv(EnvBase):
         # (One more where the C++ prediction writes into one: its output is the update's input.)
         self._predict_into_pool = self._predict_fn is not None and self._predict_fn.kernel == "cpp"
         self._belief_pool = BufferPool(size=4 if self._predict_into_pool else 3)
-        self._cells = None  # the cell centres as points, for the world's detection planes
+        self.sensing = W.SensingParams(
+            p.max_range, p.fov, p.line_of_sight, p.detection_prob, p.detection_decay
+        )
+        self._detection_fn = B.make_detection(self.sensing, p.grid_size, p.area_size, belief_kernel)
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)
@@ -475,38 +478,15 @@ class ActiveLocalizationEnv(EnvBase):
             f"given ones) cover (nearly) all of it; use fewer or smaller obstacles"
         )
 
-    def _detection(self, robot, heading, discs):
-        """q(v) = p_d(|v - p|) visible(v) of every cell (*B, G, G), a few envs at a time."""
-        p = self.params
-        G = p.grid_size
-        if self._cells is None:
-            self._cells = W.cell_points(G, p.area_size, self.device)
-        b = robot.shape[:-1]
-        r, h, d = robot.reshape(-1, 2), heading.reshape(-1), discs.reshape(-1, *discs.shape[-2:])
-        out = torch.empty((r.shape[0], G * G), device=self.device)
-        step = max(1, (1 << 18) // (G * G))
-        for s in range(0, r.shape[0], step):
-            sl = slice(s, s + step)
-            cells = self._cells.expand(r[sl].shape[0], G * G, 2)
-            out[sl] = self._detection_probability(r[sl], cells, h[sl], d[sl])
-        return out.reshape(*b, G, G)
-
-    def _detection_probability(self, robot, points, heading, discs):
-        """p_d(distance) visible(point) of points (*B, n, 2) -> (*B, n)."""
-        p = self.params
-        seen = W.visible(robot, points, heading, discs, p.max_range, p.fov, p.line_of_sight)
-        dist = (points - robot.unsqueeze(-2)).norm(dim=-1)
-        return W.detection_probability(dist, p.detection_prob, p.detection_decay) * seen
-
     def _sense(self, robot, heading, targets, discs, z):
         """Which targets are detected (*B, m) and the sensing argument of :meth:`_observe`."""
         p = self.params
         if not p.limited_sensing:
             return torch.ones(z.shape, dtype=torch.bool, device=self.device), None
-        q_targets = self._detection_probability(robot, targets, heading, discs)
+        q_targets = self.sensing.probability(robot, targets, heading, discs)
         u = torch.rand(q_targets.shape, generator=self.rng, device=self.device)
         detected = u < q_targets
-        return detected, (detected, self._detection(robot, heading, discs))
+        return detected, (detected, self._detection_fn(robot, heading, discs))
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         # TorchRL merges a partial reset ("_reset" mask) into the running state itself, keeping

@@ -21,6 +21,7 @@ Every function takes any leading batch shape and never mutates its inputs.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 
@@ -34,6 +35,9 @@ __all__ = [
     "visible",
     "detection_probability",
     "sensing_log_factors",
+    "SensingParams",
+    "detection_plane",
+    "FORESTS",
     "free_log_prior",
     "move_robot_blocked",
     "ray_distances",
@@ -44,6 +48,26 @@ __all__ = [
 # e^-69 after five misses, yet never -inf.
 SENSING_FLOOR = 1e-6
 _LOG_FLOOR = math.log(SENSING_FLOOR)
+
+# Named random forests (20 x 20 area, radii 0.4-1.0): obstacles cover about 3% / 9% of it.
+FORESTS = {"none": 0, "sparse": 8, "dense": 24}
+
+
+@dataclass(frozen=True)
+class SensingParams:
+    """What decides whether a target is seen and detected (the env's fields of the same names)."""
+
+    max_range: float | None = None
+    fov: float | None = None
+    line_of_sight: bool = False
+    detection_prob: float = 1.0
+    detection_decay: float | None = None
+
+    def probability(self, robot, points, heading, discs) -> torch.Tensor:
+        """``p_d(|v - p|) visible(v)`` of points (*B, n, 2) seen from robot (*B, 2) -> (*B, n)."""
+        seen = visible(robot, points, heading, discs, self.max_range, self.fov, self.line_of_sight)
+        dist = (points - robot.unsqueeze(-2)).norm(dim=-1)
+        return detection_probability(dist, self.detection_prob, self.detection_decay) * seen
 
 
 def sample_discs(batch_shape, count: int, radius_range, area_size: float, generator, device):
@@ -150,6 +174,27 @@ def cell_points(grid_size: int, area_size: float, device=None) -> torch.Tensor:
     )
     ys, xs = torch.meshgrid(c, c, indexing="ij")
     return torch.stack((xs, ys), -1).reshape(-1, 2)
+
+
+def detection_plane(
+    sensing: SensingParams,
+    robot: torch.Tensor,
+    heading: torch.Tensor,
+    discs: torch.Tensor,
+    grid_size: int,
+    area_size: float,
+) -> torch.Tensor:
+    """``q(v)`` of every cell centre (*B, G, G), a few envs at a time (the torch form)."""
+    G = grid_size
+    cells = cell_points(G, area_size, robot.device)
+    b = robot.shape[:-1]
+    r, h, d = robot.reshape(-1, 2), heading.reshape(-1), discs.reshape(-1, *discs.shape[-2:])
+    out = torch.empty((r.shape[0], G * G), device=robot.device)
+    step = max(1, (1 << 18) // (G * G))
+    for s in range(0, r.shape[0], step):
+        sl = slice(s, s + step)
+        out[sl] = sensing.probability(r[sl], cells.expand(r[sl].shape[0], G * G, 2), h[sl], d[sl])
+    return out.reshape(*b, G, G)
 
 
 def sensing_log_factors(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
