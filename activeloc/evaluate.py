@@ -32,6 +32,7 @@ from activeloc.env import (
     ActiveLocalizationEnv,
     EnvParams,
 )
+from activeloc.world import FORESTS
 
 __all__ = [
     "EpisodeStats",
@@ -66,6 +67,8 @@ class EpisodeStats:
     measured_at_reset: bool = True
     estimates: torch.Tensor | None = None  # (N, T + 1, m, 2): the estimates the errors came from
     error_reference: str = "current"  # what ``errors`` were measured against (EnvParams field)
+    # (N, T + 1, m): which targets were detected at each step, in worlds with limited sensing
+    detected: torch.Tensor | None = None
 
 
 # The policy names that load a trained actor from --checkpoint ("td3": the name before SAC, PPO
@@ -128,6 +131,7 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         [td["target_position"]],
         [td["target_estimate"]],
     )
+    detected = [td["detected"]] if "detected" in td.keys() else None
     decision = 0.0
     for _ in range(T):
         _sync(env.device)
@@ -141,6 +145,8 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         robot.append(nxt["robot_position"])
         targets.append(nxt["target_position"])
         estimates.append(nxt["target_estimate"])
+        if detected is not None:
+            detected.append(nxt["detected"])
         td = step_mdp(td, keep_other=True)
     return EpisodeStats(
         errors=torch.stack(errors, 1).cpu(),
@@ -153,6 +159,7 @@ def run_episodes(env: ActiveLocalizationEnv, policy) -> EpisodeStats:
         measured_at_reset=env.params.measure_at_reset,
         estimates=torch.stack(estimates, 1).cpu(),
         error_reference=env.params.error_reference,
+        detected=torch.stack(detected, 1).cpu() if detected is not None else None,
     )
 
 
@@ -193,6 +200,8 @@ def summarize(stats: EpisodeStats) -> dict:
     # process noise between measurements is ignored, so for moving targets it is optimistic).
     mask = torch.ones(stats.robot.shape[:-1], dtype=torch.bool)
     mask[:, 0] = stats.measured_at_reset
+    if stats.detected is not None:  # only the detections were measurements
+        mask = mask.unsqueeze(-1) & stats.detected
     crlb = crlb_along_path(
         make_sensor(stats.sensor), stats.robot, stats.targets, stats.noise_std, mask=mask
     )  # (N, T + 1, m)
@@ -437,6 +446,13 @@ def _parse_value(name: str, kind: str, text: str):
     if "None" in kind and low in ("none", "null"):
         return None
     base = kind.replace("| None", "").strip()
+    if base.startswith("tuple"):  # e.g. obstacle_radius=0.4,1.0
+        try:
+            return tuple(float(v) for v in text.split(","))
+        except ValueError:
+            raise ValueError(
+                f"--env {name}: must be numbers separated by commas, got {text!r}"
+            ) from None
     if base == "bool":
         if low in ("true", "1", "yes", "on"):
             return True
@@ -522,6 +538,14 @@ def main(argv=None) -> int:
         f"{EnvParams.error_reference}) or those at reset (the authors'); the JSON has both in"
         " final_error_by_reference either way",
     )
+    ap.add_argument(
+        "--forest",
+        default="none",
+        choices=tuple(FORESTS),
+        help="a random forest of disc obstacles per episode: "
+        + ", ".join(f"{k} ({v} discs)" for k, v in FORESTS.items())
+        + "; sensing limits via --env max_range=8 --env line_of_sight=true etc.",
+    )
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--grid-size", type=int, default=200)
@@ -577,6 +601,8 @@ def main(argv=None) -> int:
         if not sensors or not ms:
             raise ValueError("--sensor and --num-targets need at least one value")
         env_kw = parse_env_options(args.env)
+        if args.forest != "none" and "num_obstacles" in env_kw:
+            raise ValueError("--forest sets num_obstacles itself; drop --env num_obstacles")
         named = {
             k: v
             for k, v in (
@@ -602,6 +628,7 @@ def main(argv=None) -> int:
             predict=args.predict,
             grid_size=args.grid_size,
             max_steps=args.max_steps,
+            **({"num_obstacles": FORESTS[args.forest]} if args.forest != "none" else {}),
             **named,
             **env_kw,
         )

@@ -114,7 +114,8 @@ def path_info(
     ``targets`` is (*B, m, 2) for static targets, or (*B, T, m, 2) for the target positions at each
     measurement (moving targets: every measurement then counts w.r.t. where the target was, and
     the process noise between them is ignored). ``mask`` (*B, T) bool drops measurements that were
-    not taken. Returns (*B, m, 3), or (*B, T, m, 3) with ``cumulative`` (the info after each step).
+    not taken, (*B, T, m) those of single targets (one that was not detected). Returns
+    (*B, m, 3), or (*B, T, m, 3) with ``cumulative`` (the info after each step).
     """
     if targets.dim() == path.dim():  # static: one position per target, shared by every step
         targets = targets.unsqueeze(-3).expand(*path.shape[:-1], *targets.shape[-2:])
@@ -125,7 +126,8 @@ def path_info(
         )
     info = measurement_info(sensor, path, targets, noise_std, min_distance)  # (*B, T, m, 3)
     if mask is not None:
-        info = info * mask[..., None, None].to(info.dtype)
+        per_target = mask.dim() == path.dim()  # (*B, T, m)
+        info = info * (mask[..., None] if per_target else mask[..., None, None]).to(info.dtype)
     return info.cumsum(-3) if cumulative else info.sum(-3)
 
 
