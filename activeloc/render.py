@@ -17,6 +17,7 @@ import torch
 from matplotlib import patheffects
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.patches import Circle
 from tensordict import TensorDictBase
 
 from activeloc import belief as B
@@ -43,7 +44,8 @@ def _env_slice(td: TensorDictBase, env_index, rollout: bool) -> TensorDictBase:
 def episode_view(td: TensorDictBase, step: int = -1, env_index=None) -> dict:
     """What one panel shows, as NumPy arrays for one env.
 
-    Returns ``image`` (G, G) in [0, 1] (row = y), ``path`` (T + 1, 2) robot positions from the
+    Returns ``obstacles`` (K, 3) discs (None in the empty world), ``image`` (G, G) in [0, 1]
+    (row = y), ``path`` (T + 1, 2) robot positions from the
     reset on (one point for a single state), ``targets`` and ``estimates`` (m, 2), ``error``
     (mean localization error) and ``step`` (the env step shown; for a rollout, ``step`` indexes
     the ``"next"`` states, so -1 is the last one).
@@ -58,7 +60,9 @@ def episode_view(td: TensorDictBase, step: int = -1, env_index=None) -> dict:
     else:
         state = td
         path = td["robot_position"].unsqueeze(0)
+    obstacles = state["obstacles"].cpu().numpy() if "obstacles" in state.keys() else None
     return {
+        "obstacles": obstacles,
         "image": B.belief_image(state["log_belief"]).cpu().numpy(),
         "path": path.cpu().numpy(),
         "targets": state["target_position"].cpu().numpy(),
@@ -75,6 +79,9 @@ def _draw(ax, view: dict, area_size: float, show_truth: bool):
     # A dark edge keeps the yellow estimates visible on the bright peaks they sit on.
     edge = [patheffects.withStroke(linewidth=3.5, foreground="black")]
     ax.imshow(view["image"], origin="lower", extent=(0, L, 0, L), cmap="viridis", vmin=0, vmax=1)
+    for x, y, r in view.get("obstacles") if view.get("obstacles") is not None else ():
+        if r > 0:
+            ax.add_patch(Circle((x, y), r, facecolor="0.55", edgecolor="white", lw=0.6))
     path = view["path"]
     ax.plot(path[:, 0], path[:, 1], "-", color="red", lw=1.5)
     ax.plot(path[-1, 0], path[-1, 1], "s", color="red", ms=5)
