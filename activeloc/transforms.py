@@ -6,10 +6,12 @@ key (added)         shape               meaning / range
 ``observation``     (*B, 2 + 3m)        :class:`MultimodalObservation`: robot position,
                     (*B, 2 + 4m)        measurements, estimates; 2 + 4m with bearings as
                                         (cos, sin) pairs (the default); + 6m with belief
-                                        statistics, + 1 with the time feature
+                                        statistics, + 2m + D in a world (detections and
+                                        D range-finder readings), + 1 with the time feature
 ``time_left``       (*B, 1)             :class:`TimeLeft`: share of the episode to come
 ``belief_image``    (*B, 1, S, S)       :class:`BeliefImage`: sum of the targets'
-                                        histograms, max 1, resized; float32 in [0, 1] or
+                    (*B, 2, S, S)       histograms, max 1, resized; in a world a second
+                                        channel, the obstacle cells; float32 in [0, 1] or
                                         uint8 in [0, 255]
 ``pixels``          (*B, H, W, 3)       :class:`RenderPixels`: uint8 RGB frame for
                                         TorchRL's ``VideoRecorder``
@@ -42,6 +44,7 @@ from torchrl.data import Bounded, Composite, Unbounded
 from torchrl.envs import Compose, Transform, TransformedEnv
 
 from activeloc import belief as B
+from activeloc import world as W
 from activeloc.env import ActiveLocalizationEnv
 from activeloc.sensors import SENSORS
 
@@ -98,6 +101,32 @@ def _resize(img: torch.Tensor, size: tuple[int, int], antialias: bool) -> torch.
     out = F.interpolate(flat, size=size, mode="bilinear", align_corners=False, antialias=antialias)
     # Bilinear weights are convex, so only float round-off can leave [0, 1].
     return out.clamp_(0.0, 1.0).reshape(*img.shape[:-2], *size)
+
+
+def _resize_occupancy(occupied: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Max-pool of a (*B, G, G) bool grid to (*B, H, W) float in {0, 1}: a pixel is 1 when any
+    cell it overlaps is an obstacle (adaptive max pooling), so that thin obstacles never vanish
+    when shrinking; enlarging by a whole factor repeats each cell."""
+    img = occupied.to(torch.float32)
+    if tuple(img.shape[-2:]) == size:
+        return img
+    flat = img.reshape(-1, 1, *img.shape[-2:])
+    return F.adaptive_max_pool2d(flat, size).reshape(*img.shape[:-2], *size)
+
+
+def _check_world_spec(observation_spec: Composite, keys, who: str) -> None:
+    missing = [k for k in keys if k not in observation_spec.keys()]
+    if missing:
+        raise ValueError(
+            f"{who} with world=True reads {missing}, which the env does not have: only an env "
+            f"with obstacles or limited sensing (env.world) writes them; use world=False"
+        )
+
+
+def _check_num_rays(num_rays) -> int:
+    if isinstance(num_rays, bool) or not isinstance(num_rays, int) or num_rays < 0:
+        raise ValueError(f"num_rays must be an integer >= 0, got {num_rays!r}")
+    return num_rays
 
 
 class _TdTransform(Transform):
@@ -177,6 +206,18 @@ class MultimodalObservation(_TdTransform):
       ``(max_steps - episode_step) / max_steps`` in [0, 1]: +1. The episode is truncated at
       ``max_steps``, so how much the next moves are worth depends on it.
 
+    In a world with obstacles or limited sensing (``world=True``; :func:`make_env` sets it from
+    ``env.world``) three more parts come after the belief statistics and before the time
+    feature: per target the ``detected`` flag (0 or 1), then per target
+    ``steps_since_detection``, then the range finder's ``num_rays`` readings: +2m + D in all.
+    A missed target's measurement entries are 0 (its (cos, sin) pair too, which no bearing
+    gives). With ``normalize`` the steps are divided by ``max_steps + 1`` (their cap, so 1 =
+    not detected for the whole episode); the range finder reads the distance from the robot to
+    the first obstacle or wall along ``D`` fixed world-frame directions ``2 pi k / D`` (k = 0
+    .. D - 1, counter-clockwise from +x; :func:`activeloc.world.ray_distances`), capped at
+    ``R = min(max_range, L sqrt 2)`` (the area's diagonal without a ``max_range``) and divided
+    by ``R``: 1 = nothing within reach. Without ``normalize``: step counts and world units.
+
     Args:
         sensor: the env's sensor name (``"bearing"`` or ``"range"``).
         area_size: the env's L.
@@ -185,7 +226,12 @@ class MultimodalObservation(_TdTransform):
         bearing_encoding: ``"cossin"`` (default) or ``"angle"``; ignored for range.
         belief_stats: append the per-target belief statistics (reads ``log_belief``).
         time_feature: append the remaining episode time (reads ``episode_step``).
-        max_steps: the env's episode length; required with ``time_feature``.
+        max_steps: the env's episode length; required with ``time_feature`` and ``world``.
+        world: append the world's parts (reads ``obstacles``, ``detected`` and
+            ``steps_since_detection``); the env must be a world (its observation spec is
+            checked). ``world=False`` on a world env gives the vector without them.
+        num_rays: D, the range finder's number of directions (0: no range finder).
+        max_range: the env's ``max_range`` (None: the range finder reaches the walls).
 
     ``normalize=False, bearing_encoding="angle"`` gives the paper's raw vector. The spec is
     ``Bounded`` when every part is (bearings, a clamped robot), else ``Unbounded`` (ranges are
@@ -202,6 +248,9 @@ class MultimodalObservation(_TdTransform):
         belief_stats: bool = False,
         time_feature: bool = False,
         max_steps: int | None = None,
+        world: bool = False,
+        num_rays: int = 8,
+        max_range: float | None = None,
         out_key: str = "observation",
     ):
         if sensor not in SENSORS:
@@ -212,11 +261,17 @@ class MultimodalObservation(_TdTransform):
                 f"got {bearing_encoding!r}"
             )
         _check_area(area_size)
-        if time_feature:
+        if time_feature or world:
             _check_max_steps(max_steps)
+        _check_num_rays(num_rays)
+        bad_range = not isinstance(max_range, (int, float)) or isinstance(max_range, bool)
+        if max_range is not None and (bad_range or not math.isfinite(max_range) or max_range <= 0):
+            raise ValueError(f"max_range must be None or a finite number > 0, got {max_range!r}")
         in_keys = ["robot_position", "measurement", "target_estimate"]
         if belief_stats:
             in_keys.append("log_belief")
+        if world:
+            in_keys += ["obstacles", "detected", "steps_since_detection"]
         if time_feature:
             in_keys.append("episode_step")
         super().__init__(in_keys=in_keys, out_keys=[out_key])
@@ -229,11 +284,34 @@ class MultimodalObservation(_TdTransform):
         self.belief_stats = bool(belief_stats)
         self.time_feature = bool(time_feature)
         self.max_steps = max_steps
+        self.world = bool(world)
+        self.num_rays = num_rays if self.world else 0
+        self.max_range = None if max_range is None else float(max_range)
+        angles = torch.arange(self.num_rays, dtype=torch.float32) * (2 * math.pi / max(num_rays, 1))
+        self.register_buffer("ray_directions", angles, persistent=False)
 
     def observation_size(self, num_targets: int) -> int:
         """Length of the vector for ``num_targets`` targets (see the class docstring)."""
         per_target = (4 if self.cossin else 3) + (len(BELIEF_STATS) if self.belief_stats else 0)
-        return 2 + per_target * num_targets + int(self.time_feature)
+        per_target += 2 if self.world else 0
+        return 2 + per_target * num_targets + self.num_rays + int(self.time_feature)
+
+    def ray_cap(self) -> float:
+        """R: the range finder's readings are capped at it (and divided by it with
+        ``normalize``), ``min(max_range, L sqrt 2)``."""
+        diagonal = self.area_size * math.sqrt(2.0)
+        return diagonal if self.max_range is None else min(self.max_range, diagonal)
+
+    def _world_parts(self, td: TensorDictBase, pos: torch.Tensor) -> list[torch.Tensor]:
+        """[detected (*B, m), steps since detection (*B, m), readings (*B, D)], scaled."""
+        since = td["steps_since_detection"].to(torch.float32)
+        cap = self.ray_cap()
+        dirs = self.ray_directions.to(pos.device)
+        rays = W.ray_distances(pos, dirs, td["obstacles"], self.area_size, cap)
+        if self.normalize:
+            since = since / (self.max_steps + 1)
+            rays = rays.div(cap).clamp_(0.0, 1.0)  # <= cap already; the clamp is for round-off
+        return [td["detected"].to(torch.float32), since, rays]
 
     def _scales(self) -> tuple[float, float]:
         """(position scale, measurement scale) applied by ``normalize``."""
@@ -248,19 +326,27 @@ class MultimodalObservation(_TdTransform):
         est = next_tensordict["target_estimate"]  # (*B, m, 2)
         pos_scale, meas_scale = self._scales()
         if self.cossin:
-            meas = torch.stack((torch.cos(z), torch.sin(z)), -1).flatten(-2)  # (*B, 2m)
+            pair = torch.stack((torch.cos(z), torch.sin(z)), -1)  # (*B, m, 2)
+            if self.world:  # a missed target's measurement is 0, its pair (0, 0)
+                pair = pair * next_tensordict["detected"].unsqueeze(-1)
+            meas = pair.flatten(-2)  # (*B, 2m)
         else:
             meas = z / meas_scale
         # Division, not multiplication by 1 / L: x <= L then gives x / L <= 1 exactly (spec).
         parts = [pos / pos_scale, meas, est.flatten(-2) / pos_scale]
         if self.belief_stats:
             parts.append(_belief_stats(next_tensordict, self.area_size, self.normalize))
+        if self.world:
+            parts += self._world_parts(next_tensordict, pos)
         if self.time_feature:
             parts.append(_time_left(next_tensordict["episode_step"], self.max_steps))
         next_tensordict.set(self.out_keys[0], torch.cat(parts, -1))
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        if self.world:
+            keys = ["obstacles", "detected", "steps_since_detection"]
+            _check_world_spec(observation_spec, keys, "MultimodalObservation")
         m = observation_spec["measurement"].shape[-1]
         shape = (*observation_spec.shape, self.observation_size(m))
         dev = observation_spec.device
@@ -281,6 +367,11 @@ class MultimodalObservation(_TdTransform):
             G = observation_spec["log_belief"].shape[-1]
             stats_low, stats_high = _belief_stats_bounds(m, G, self.area_size, self.normalize)
             low, high = low + stats_low, high + stats_high
+        if self.world:
+            top_steps = 1.0 if self.normalize else float(self.max_steps + 1)
+            top_rays = 1.0 if self.normalize else self.ray_cap()
+            low += [0.0] * (2 * m + self.num_rays)
+            high += [1.0] * m + [top_steps] * m + [top_rays] * self.num_rays
         if self.time_feature:
             low, high = low + [0.0], high + [1.0]
         low, high = torch.tensor(low), torch.tensor(high)
@@ -362,6 +453,12 @@ class BeliefImage(_TdTransform):
 
     ``dtype="uint8"`` stores ``round(255 I)`` (spec [0, 255]), 4x smaller in a replay buffer;
     ``"float32"`` (default) stores I in [0, 1].
+
+    With ``world=True`` (:func:`make_env` sets it from ``env.world``) the image has a second
+    channel (*B, 2, S, S), the env's ``occupancy`` (1 on obstacle cells, 0 in free space)
+    max-pooled to S x S: a pixel is 1 when any cell it overlaps is an obstacle, so that a thin
+    obstacle never vanishes when shrinking (it may grow by up to a pixel). The belief channel
+    is the same as without obstacles.
     """
 
     def __init__(
@@ -370,23 +467,36 @@ class BeliefImage(_TdTransform):
         *,
         dtype="float32",
         antialias: bool = True,
+        world: bool = False,
         out_key: str = "belief_image",
     ):
-        super().__init__(in_keys=["log_belief"], out_keys=[out_key])
+        in_keys = ["log_belief", "occupancy"] if world else ["log_belief"]
+        super().__init__(in_keys=in_keys, out_keys=[out_key])
         self.image_size = _size2(image_size, "image_size")
         self.dtype = _image_dtype(dtype)
         self.antialias = bool(antialias)
+        self.world = bool(world)
+
+    @property
+    def channels(self) -> int:
+        """The image's channels: 1, or 2 with ``world`` (belief, obstacles)."""
+        return 2 if self.world else 1
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         img = B.belief_image(next_tensordict["log_belief"])  # (*B, G, G)
         img = _resize(img, self.image_size, self.antialias).unsqueeze(-3)  # (*B, 1, S, S)
+        if self.world:
+            occ = _resize_occupancy(next_tensordict["occupancy"], self.image_size)
+            img = torch.cat((img, occ.unsqueeze(-3)), -3)  # (*B, 2, S, S)
         if self.dtype == torch.uint8:
             img = img.mul(255.0).round_().to(torch.uint8)
         next_tensordict.set(self.out_keys[0], img)
         return next_tensordict
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        shape = (*observation_spec.shape, 1, *self.image_size)
+        if self.world:
+            _check_world_spec(observation_spec, ["occupancy"], "BeliefImage")
+        shape = (*observation_spec.shape, self.channels, *self.image_size)
         hi = 255 if self.dtype == torch.uint8 else 1.0
         observation_spec[self.out_keys[0]] = Bounded(
             0, hi, shape=shape, dtype=self.dtype, device=observation_spec.device
@@ -524,6 +634,9 @@ def observation_transforms(
     belief_stats: bool,
     time_feature: bool,
     vector: bool = False,
+    world_obs: bool = False,
+    num_rays: int = 8,
+    max_range: float | None = None,
 ) -> list:
     """The transforms that turn the env's beliefs into the policy's observation, in order:
     :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
@@ -531,7 +644,9 @@ def observation_transforms(
     :class:`MultimodalObservation` with those options instead of both). :func:`make_env` appends
     them to the env; a deployed actor (:func:`activeloc.checkpoint.load_actor`) applies them to
     a tensordict of beliefs. Every option is required: the defaults are :func:`make_env`'s (a
-    model's own are :meth:`~activeloc.models.ModelSpec.observation_kwargs`)."""
+    model's own are :meth:`~activeloc.models.ModelSpec.observation_kwargs`), except the world's:
+    ``world_obs`` (default False) adds the world's parts to the image and the vector, with
+    ``num_rays`` range-finder directions and the env's ``max_range``."""
     if vector and obs != "image":
         raise ValueError(f"vector=True adds the multimodal vector to obs='image', got obs={obs!r}")
     if obs == "multimodal" or vector:
@@ -543,10 +658,13 @@ def observation_transforms(
             belief_stats=belief_stats,
             time_feature=time_feature,
             max_steps=max_steps,
+            world=world_obs,
+            num_rays=num_rays,
+            max_range=max_range,
         )
         if obs == "multimodal":
             return [vec]
-    parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias)]
+    parts = [BeliefImage(image_size, dtype=image_dtype, antialias=antialias, world=world_obs)]
     if vector:
         return [*parts, vec]
     if time_feature:
@@ -567,6 +685,8 @@ def make_env(
     belief_stats: bool = False,
     time_feature: bool = False,
     vector: bool = False,
+    world_obs: bool | None = None,
+    num_rays: int = 8,
     pixels: bool = False,
     pixels_size=128,
     pixels_show_truth: bool = False,
@@ -584,12 +704,25 @@ def make_env(
     ``pixels`` (:class:`RenderPixels`, ``pixels_size``, ``pixels_show_truth``) for
     ``torchrl.record.VideoRecorder``. ``log_belief`` stays in the
     tensordict (it is the filter's state); see :func:`drop_log_belief`.
+
+    In a world (``env.world``: obstacles or limited sensing) the image gains the obstacle
+    channel and the vector the detections and ``num_rays`` range-finder readings;
+    ``world_obs`` (default None: ``env.world``) says whether to add them (False on a world
+    gives the empty square's observation, True without one is an error).
     """
     if obs not in OBS_KINDS:
         raise ValueError(f"obs must be one of {list(OBS_KINDS)}, got {obs!r}")
     # The env makes the statistics in its belief step when the observation needs them.
     base = ActiveLocalizationEnv(**{"belief_statistics": belief_stats, **env_kwargs})
     p = base.params
+    if world_obs is None:
+        world_obs = base.world
+    elif world_obs and not base.world:
+        raise ValueError(
+            "world_obs=True needs a world: obstacles (num_obstacles, obstacles=, "
+            "occupancy_grid=) or limited sensing (max_range, fov, line_of_sight, "
+            "detection_prob < 1, detection_decay)"
+        )
     parts = observation_transforms(
         obs,
         p.sensor,
@@ -603,6 +736,9 @@ def make_env(
         belief_stats=belief_stats,
         time_feature=time_feature,
         vector=vector,
+        world_obs=world_obs,
+        num_rays=num_rays,
+        max_range=p.max_range,
     )
     if pixels:
         parts.append(RenderPixels(p.area_size, pixels_size, show_truth=pixels_show_truth))

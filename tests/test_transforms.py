@@ -2,6 +2,7 @@
 
 import math
 from functools import partial
+from pathlib import Path
 
 import matplotlib
 import pytest
@@ -14,6 +15,7 @@ from torchrl.envs.utils import check_env_specs
 from torchrl.record import VideoRecorder
 
 from activeloc import belief as B
+from activeloc import world as W
 from activeloc.transforms import (
     BeliefImage,
     MultimodalObservation,
@@ -271,3 +273,262 @@ def test_drop_log_belief_keeps_everything_else():
     slim = drop_log_belief(td)
     assert "log_belief" not in slim.keys() and ("next", "log_belief") not in slim.keys(True)
     assert set(td.keys(True)) - set(slim.keys(True)) == {"log_belief", ("next", "log_belief")}
+
+
+# ------------------------------------------------------------------------ worlds: observations
+RECORDED = Path(__file__).parent / "data" / "transforms_empty_world.pt"
+FOREST = dict(num_obstacles=6, obstacle_radius=(0.5, 1.5))
+SENSING = dict(num_obstacles=4, max_range=7.0, fov=2.5, line_of_sight=True, detection_prob=0.7)
+OUT_KEYS = ("observation", "belief_image", "time_left", "belief_stats")
+
+
+def _thin_wall(G=16):
+    """An occupancy grid with a one-cell-wide wall (column 5, rows 2..12) and one lone cell."""
+    grid = torch.zeros(G, G, dtype=torch.bool)
+    grid[2:13, 5] = True
+    grid[14, 14] = True
+    return grid
+
+
+def _expected_world_obs(td, env, num_rays=8):
+    """The world's vector written out by hand from the raw keys: the empty square's vector with
+    missed targets' (cos, sin) pairs zeroed, then detected, steps / (T + 1), readings / R."""
+    p = env.base_env.params
+    base = _expected_obs(td, p.area_size)
+    m = p.num_targets
+    det = td["detected"].float()
+    meas = base[..., 2 : 2 + 2 * m] * det.repeat_interleave(2, -1)
+    cap = min(p.max_range or math.inf, p.area_size * math.sqrt(2))
+    dirs = torch.tensor([2 * math.pi * k / num_rays for k in range(num_rays)])
+    rays = W.ray_distances(td["robot_position"], dirs, td["obstacles"], p.area_size, p.max_range)
+    since = td["steps_since_detection"].float() / (p.max_steps + 1)
+    return torch.cat((base[..., :2], meas, base[..., 2 + 2 * m :], det, since, rays / cap), -1)
+
+
+@pytest.mark.parametrize("name", list(torch.load(RECORDED)))
+def test_empty_world_observations_are_the_recorded_ones(name):
+    """Without a world every observation (and its spec) is what it was before worlds existed:
+    offline on the recorded raw keys, and from a fresh env with the same seed and actions."""
+    case = torch.load(RECORDED)[name]
+    kw = dict(case["kwargs"])
+    env = make_env(
+        num_targets=2,
+        grid_size=12,
+        max_steps=6,
+        batch_size=(2,),
+        seed=5,
+        belief_kernel="torch",
+        **kw,
+    )
+    assert not env.base_env.world
+    want = TensorDict.from_dict(case["td"], batch_size=[2, 5])
+    outs = [k for k in OUT_KEYS if k in want.keys()]
+    offline = env.transform(want.exclude(*outs).clone())
+    for k in outs:
+        assert torch.equal(offline[k], want[k]), k
+    actions = torch.linspace(-3.0, 3.0, 4 * 2).reshape(2, 4, 1)
+    td = env.reset()
+    frames = [td.clone()]
+    for t in range(4):
+        td = env.step(td.clone().set("action", actions[:, t]))["next"]
+        frames.append(td.clone())
+    online = torch.stack([f.select(*outs) for f in frames], 1)
+    for k in outs:
+        assert torch.equal(online[k], want[k]), k
+    for k, s in case["spec"].items():
+        spec = env.observation_spec[k]
+        assert tuple(spec.shape) == s["shape"] and spec.dtype == s["dtype"], k
+        assert torch.equal(spec.space.low, s["low"]) and torch.equal(spec.space.high, s["high"])
+    assert not set(OUT_KEYS) - set(outs) & set(env.observation_spec.keys())
+
+
+@pytest.mark.parametrize("batch_size", [(), (3,)])
+@pytest.mark.parametrize(
+    "world",
+    [FOREST, SENSING, {"occupancy_grid": _thin_wall()}],
+    ids=["forest", "sensing", "grid"],
+)
+@pytest.mark.parametrize(
+    "obs,kw",
+    [
+        ("multimodal", {}),
+        ("multimodal", {"normalize": False, "belief_stats": True, "time_feature": True}),
+        ("image", {"image_size": 8}),
+        ("image", {"image_size": 24, "image_dtype": "uint8", "vector": True}),
+    ],
+    ids=["vec", "vec_raw", "img", "img_vec"],
+)
+def test_world_check_env_specs(obs, kw, world, batch_size):
+    env = _env(obs, batch_size, **kw, **world)
+    assert env.base_env.world
+    check_env_specs(env, seed=1)
+    td = env.rollout(3)
+    m = TINY["num_targets"]
+    if obs == "image":
+        spec = env.observation_spec["belief_image"]
+        assert spec.shape == (*batch_size, 2, *(kw["image_size"],) * 2)
+        assert td["next", "belief_image"].shape[-3] == 2
+    if obs == "multimodal" or kw.get("vector"):
+        vec = env.transform[-1]
+        per = 4 + (6 if kw.get("belief_stats") else 0) + 2
+        size = 2 + per * m + 8 + int(bool(kw.get("time_feature")))
+        assert vec.observation_size(m) == size
+        assert env.observation_spec["observation"].shape == (*batch_size, size)
+        assert isinstance(env.observation_spec["observation"], Bounded)
+
+
+def test_world_spec_bounds():
+    m, T, L = TINY["num_targets"], TINY["max_steps"], 20.0
+    spec = _env(**SENSING).observation_spec["observation"]
+    low, high = spec.space.low, spec.space.high
+    tail = slice(2 + 4 * m, None)  # detected, steps, 8 readings
+    assert torch.all(low[tail] == 0) and torch.all(high[tail] == 1)
+    raw = _env(normalize=False, bearing_encoding="angle", **SENSING).observation_spec
+    high = raw["observation"].space.high
+    assert high[2 + 3 * m : 2 + 4 * m].tolist() == [1.0] * m  # detected
+    assert high[2 + 4 * m : 2 + 5 * m].tolist() == [T + 1.0] * m  # steps since detection
+    assert high[2 + 5 * m :].tolist() == [7.0] * 8  # readings in world units, up to max_range
+    far = _env(normalize=False, num_obstacles=2).observation_spec["observation"]
+    assert far.space.high[-8:].tolist() == pytest.approx([L * math.sqrt(2)] * 8)  # the diagonal
+
+
+@pytest.mark.parametrize("world", [FOREST, SENSING], ids=["forest", "sensing"])
+def test_world_vector_matches_raw_keys(world):
+    env = _env(batch_size=(3,), max_steps=8, **world)
+    td = env.rollout(8, break_when_any_done=False)
+    for sub in (td, td["next"]):
+        torch.testing.assert_close(sub["observation"], _expected_world_obs(sub, env))
+    if world is SENSING:  # both cases occur, so the masking and the flags are exercised
+        det = td["next", "detected"]
+        assert det.any() and (~det).any()
+        assert td["next", "steps_since_detection"].max() > 1
+
+
+def test_range_finder_entries_equal_ray_distances():
+    p = dict(area_size=20.0, max_range=6.0)
+    env = _env(batch_size=(4,), num_obstacles=10, **p)
+    td = env.rollout(4)["next"]
+    obs, pos, discs = td["observation"], td["robot_position"], td["obstacles"]
+    dirs = torch.arange(8) * (2 * math.pi / 8)
+    want = W.ray_distances(pos, dirs, discs, 20.0, 6.0) / 6.0
+    torch.testing.assert_close(obs[..., -8:], want)
+    assert (want < 1).any() and (want == 1).any()  # some obstacles / walls within reach, some not
+    # 4 rays, by hand: a disc of radius 1 at (15, 10) east of the robot at (10, 10).
+    t = MultimodalObservation(area_size=20.0, world=True, num_rays=4, max_steps=5, max_range=6.0)
+    one = TensorDict(
+        robot_position=torch.tensor([10.0, 10.0]),
+        measurement=torch.tensor([0.3]),
+        target_estimate=torch.tensor([[4.0, 4.0]]),
+        obstacles=torch.tensor([[15.0, 10.0, 1.0], [0.0, 0.0, 0.0]]),  # a padding slot
+        detected=torch.tensor([False]),
+        steps_since_detection=torch.tensor([3]),
+    )
+    vec = t(one)["observation"]
+    assert vec.shape == (t.observation_size(1),) == (2 + 4 + 2 + 4,)
+    torch.testing.assert_close(vec[-4:], torch.tensor([4.0, 6.0, 6.0, 6.0]) / 6.0)
+    assert vec[2:4].tolist() == [0.0, 0.0]  # the missed target's (cos, sin) pair
+    torch.testing.assert_close(vec[6:8], torch.tensor([0.0, 3 / 6]))  # detected, steps / (T+1)
+    far = MultimodalObservation(area_size=20.0, world=True, num_rays=4, max_steps=5)
+    torch.testing.assert_close(
+        far(one.clone())["observation"][-4:], torch.tensor([4.0, 10.0, 10.0, 10.0]) / 20 / 2**0.5
+    )
+
+
+def _overlap_max(grid, size):
+    """Each pixel's max over the cells its extent overlaps, by hand."""
+    G = grid.shape[-1]
+    out = torch.zeros(size, size)
+    for i in range(size):
+        for j in range(size):
+            r0, r1 = math.floor(i * G / size), math.ceil((i + 1) * G / size)
+            c0, c1 = math.floor(j * G / size), math.ceil((j + 1) * G / size)
+            out[i, j] = grid[r0:r1, c0:c1].float().max()
+    return out
+
+
+@pytest.mark.parametrize("size", [5, 8, 12, 16, 32])
+def test_map_channel_is_the_max_pooled_occupancy(size):
+    grid = _thin_wall()
+    env = _env("image", batch_size=(2,), image_size=size, occupancy_grid=grid)
+    td = env.rollout(3)
+    occ = td["next", "occupancy"]
+    assert torch.equal(occ[0, 0], grid)
+    img = td["next", "belief_image"]
+    want = _overlap_max(grid, size)
+    assert torch.equal(img[..., 1, :, :], want.expand_as(img[..., 1, :, :]))
+    if size == 16:
+        assert torch.equal(img[..., 1, :, :], occ.float())
+    if size == 32:  # enlarging by a whole factor repeats each cell
+        assert torch.equal(want, grid.float().repeat_interleave(2, 0).repeat_interleave(2, 1))
+    if size == 8:
+        assert torch.equal(want, F.max_pool2d(grid.float()[None], 2)[0])
+    # the one-cell wall and the lone cell survive every shrink: every pixel row over the wall
+    # has a 1, and so has the pixel over cell (14, 14)
+    rows = [i for i in range(size) if i * 16 // size <= 12 and -(-(i + 1) * 16 // size) > 2]
+    assert torch.all(img[..., 1, rows, :].amax(-1) == 1)
+    assert torch.all(img[..., 1, 14 * size // 16, 14 * size // 16] == 1)
+    # the belief channel is the empty square's image of the same beliefs
+    plain = BeliefImage(size)(TensorDict(log_belief=td["next", "log_belief"]))["belief_image"]
+    assert torch.equal(img[..., :1, :, :], plain)
+    u8 = _env("image", batch_size=(2,), image_size=size, image_dtype="uint8", occupancy_grid=grid)
+    u8img = u8.rollout(2)["next", "belief_image"]
+    assert torch.equal(
+        u8img[..., 1, :, :], (255 * want).to(torch.uint8).expand_as(u8img[..., 1, :, :])
+    )
+
+
+def test_map_channel_of_a_random_forest():
+    env = _env("image", batch_size=(3,), image_size=8, grid_size=24, **FOREST)
+    td = env.reset()
+    for b in range(3):
+        want = _overlap_max(td["occupancy"][b], 8)
+        assert torch.equal(td["belief_image"][b, 1], want)
+    assert td["occupancy"].any()
+
+
+def test_world_flag_mismatch():
+    with pytest.raises(ValueError, match="world_obs=True needs a world"):
+        _env(world_obs=True)  # the empty square has no detections
+    with pytest.raises(ValueError, match="world_obs=True needs a world"):
+        _env("image", world_obs=True)
+    # transforms of their own on an env without the world's keys: refused at the spec
+    plain = make_env("image", 8, **TINY)
+    plain.append_transform(BeliefImage(8, world=True, out_key="map"))
+    with pytest.raises(ValueError, match="BeliefImage with world=True reads"):
+        _ = plain.observation_spec
+    plain = make_env(**TINY)
+    plain.append_transform(MultimodalObservation(world=True, max_steps=4, out_key="v"))
+    with pytest.raises(ValueError, match=r"reads \['obstacles', 'detected'"):
+        _ = plain.observation_spec
+    # world_obs=False on a world: the empty square's vector and image of the same keys
+    env = _env(batch_size=(2,), world_obs=False, **SENSING)
+    td = env.rollout(3)
+    assert td["next", "observation"].shape[-1] == 2 + 4 * TINY["num_targets"]
+    torch.testing.assert_close(td["next", "observation"], _expected_obs(td["next"], 20.0))
+    img = _env("image", image_size=8, world_obs=False, **FOREST).observation_spec
+    assert img["belief_image"].shape == (1, 8, 8)
+
+
+def test_world_arguments():
+    with pytest.raises(ValueError, match="num_rays"):
+        MultimodalObservation(world=True, max_steps=4, num_rays=-1)
+    with pytest.raises(ValueError, match="max_steps"):
+        MultimodalObservation(world=True)
+    with pytest.raises(ValueError, match="max_range"):
+        MultimodalObservation(world=True, max_steps=4, max_range=0.0)
+    env = _env(num_rays=0, **FOREST)
+    m = TINY["num_targets"]
+    assert env.reset()["observation"].shape == (2 + 6 * m,)
+    env = _env(num_rays=3, **FOREST)
+    assert env.observation_spec["observation"].shape == (2 + 6 * m + 3,)
+    check_env_specs(env, seed=0)
+
+
+def test_world_partial_reset():
+    env = _env("multimodal", batch_size=(3,), **SENSING)
+    td = env.rollout(3)
+    state = td[:, -1]["next"].clone()
+    state["_reset"] = torch.tensor([[False], [True], [False]])
+    out = env.reset(state)
+    torch.testing.assert_close(out["observation"], _expected_world_obs(out, env))
+    torch.testing.assert_close(out["observation"][0], state["observation"][0])
