@@ -188,7 +188,8 @@ def detection_plane(
     G = grid_size
     cells = cell_points(G, area_size, robot.device)
     b = robot.shape[:-1]
-    r, h, d = robot.reshape(-1, 2), heading.reshape(-1), discs.reshape(-1, *discs.shape[-2:])
+    r, h = robot.reshape(-1, 2), heading.reshape(-1)
+    d = discs.reshape(r.shape[0], *discs.shape[-2:])
     out = torch.empty((r.shape[0], G * G), device=robot.device)
     step = max(1, (1 << 18) // (G * G))
     for s in range(0, r.shape[0], step):
