@@ -225,14 +225,16 @@ def move_robot_blocked(
     disc that overlaps the wall, the robot does not move at all this step.
     """
     d = torch.stack((torch.cos(heading), torch.sin(heading)), -1)  # (*B, 2)
+    if discs.shape[-2] == 0:
+        p = robot + step_size * d
+        return p if area_size is None else p.clamp(0.0, area_size)
     w = discs[..., :2] - robot.unsqueeze(-2)  # (*B, K, 2)
     b = (w * d.unsqueeze(-2)).sum(-1)  # along-heading distance of each centre
     c = w.square().sum(-1) - discs[..., 2].square()  # > 0: the robot is outside
     disc = b * b - c
     t_hit = b - disc.clamp_min(0.0).sqrt()  # first crossing of each circle
     hit = (disc > 0) & (t_hit >= 0) & (t_hit < step_size)
-    t_stop = torch.where(hit, (t_hit - 1e-4).clamp_min(0.0), step_size).amin(-1, keepdim=True)
-    t = t_stop if discs.shape[-2] > 0 else torch.full_like(robot[..., :1], step_size)
+    t = torch.where(hit, (t_hit - 1e-4).clamp_min(0.0), step_size).amin(-1, keepdim=True)
     p = robot + t * d
     if area_size is not None:
         p = p.clamp(0.0, area_size)
