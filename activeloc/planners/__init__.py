@@ -16,6 +16,13 @@ Example::
     td = env.rollout(50, make_planner("greedy-local", env), break_when_any_done=False)
 
 Only ``offline-fisher`` reads ``target_position``.
+
+In worlds with obstacles and limited sensing (:mod:`activeloc.world`) every planner reads the
+discs from ``obstacles``, moves its candidates as the env moves the robot and never takes a
+heading a disc blocks while another is free (:class:`~activeloc.planners.base.Planner`);
+``greedy-local`` scores the information of a detection or a miss as well as the measurement's,
+and the Fisher planners and ``lookahead`` weight each measurement's information by its detection
+probability.
 """
 
 from __future__ import annotations

@@ -34,6 +34,22 @@ Discretization (documented choices):
 * moving targets: the belief is first blurred with the per-step motion covariance (the
   measurement is taken after the targets move).
 
+Worlds (:mod:`activeloc.world`): the candidates move as the env moves the robot and blocked
+headings score ``-inf`` (:meth:`~activeloc.planners.base.Planner.allowed`). With limited
+sensing the next step's outcome is ``Y = (D, Z)``, a detection or a miss and, if detected, the
+measurement; with the support's weights ``w_v`` and each cell's detection probability from the
+candidate, ``q_v = p_d(|v - p'|) visible(v | p', heading)`` (the candidate heading is the robot's
+new heading; :meth:`activeloc.world.SensingParams.probability` at the cell centres, with the
+env's discs), the score is, exactly on the support,
+
+    I(X; Y) = H_b(P) - sum_v w_v H_b(q_v) + P I(X; Z | D = 1),    P = sum_v w_v q_v,
+
+``H_b`` the binary entropy: what a miss or a detection says (a miss is informative: it moves
+mass away from the cells that would have been seen), plus the measurement's information under
+the detected branch, computed as above (cell-spread correction included) with the weights
+``w_v q_v / P``. With every ``q_v = 1`` it is the score above. Moving targets in a world: after
+the blur the obstacle cells are weighted down again, as the env does.
+
 Vectorized over envs, headings, targets and cells; the heading dimension is processed in chunks so
 that the (envs, headings, targets, cells) block stays below ``max_block`` elements.
 """
@@ -47,12 +63,14 @@ import torch.nn.functional as F
 from tensordict import TensorDictBase
 
 from activeloc import belief as B
+from activeloc import world as W
 from activeloc.planners.base import Planner
 
 __all__ = [
     "GreedyLocalPlanner",
     "belief_support",
     "measurement_information",
+    "binary_entropy",
 ]
 
 # Cells more than e^60 below the best one carry no usable mass. exp() of them would give subnormal
@@ -188,13 +206,19 @@ class _Bins:
         return hist
 
 
+def binary_entropy(p: torch.Tensor) -> torch.Tensor:
+    """``H_b(p) = -p log p - (1 - p) log(1 - p)`` in nats (0 at p = 0 and p = 1)."""
+    return -(torch.special.xlogy(p, p) + torch.special.xlogy(1.0 - p, 1.0 - p))
+
+
 def measurement_information(mass: torch.Tensor, field: torch.Tensor, bins: _Bins) -> torch.Tensor:
     """``I(X; Z)`` per candidate and target.
 
-    ``mass`` (N, m, C) belief mass over C cells, ``field`` (N, K, m, C) noiseless measurement of
-    each target's cells from each candidate; returns (N, K, m) in nats.
+    ``mass`` (N, m, C) belief mass over C cells (or (N, K, m, C), one per candidate), ``field``
+    (N, K, m, C) noiseless measurement of each target's cells from each candidate; returns
+    (N, K, m) in nats.
     """
-    hist = bins.histogram(field, mass.unsqueeze(1))  # (N, K, m, length)
+    hist = bins.histogram(field, mass if mass.dim() == field.dim() else mass.unsqueeze(1))
     spectrum = bins.kernel_spectrum.to(device=mass.device)
     density = torch.fft.irfft(torch.fft.rfft(hist.double()) * spectrum, n=bins.length)
     density = density.clamp_min(0.0)
@@ -233,34 +257,69 @@ class GreedyLocalPlanner(Planner):
         self.max_cells = max_cells
         self.max_block = max_block
         self.bins = _Bins(s.sensor.periodic, s.noise_std, s.area_size, bins_per_sigma)
+        extra = self.world_keys() + (["occupancy"] if s.world and s.motion_std > 0 else [])
+        self.in_keys = ["robot_position", "log_belief", *extra]
 
     def information(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """Headings (K,) and the summed expected information of each -> (*B, K)."""
+        """Headings (K,) and the summed expected information of each -> (*B, K); in a world a
+        blocked heading's is ``-inf``."""
         s = self.settings
         log_belief = td.get("log_belief")  # (*B, m, G, G)
         robot = td.get("robot_position")  # (*B, 2)
+        discs = self.discs(td)
         batch, m = robot.shape[:-1], log_belief.shape[-3]
         if s.motion_std > 0:
             log_belief = B.predict(log_belief, s.motion_std, s.area_size)
+            occupied = td.get("occupancy", None) if discs is not None else None
+            if occupied is not None:  # the blurred mass that entered an obstacle goes back out
+                log_belief = log_belief + W.free_log_prior(occupied).unsqueeze(-3)
         mass, points, cell = belief_support(log_belief, s.area_size, self.max_cells)
         C = mass.shape[-1]
         mass = mass.reshape(-1, m, C)  # (N, m, C)
         cell_var = cell.reshape(-1, 1, m, 1) ** 2 / 12.0  # (N, 1, m, 1)
         points = points.reshape(-1, 1, m * C, 2)  # (N, 1, m C, 2)
         headings = self.headings(robot.device)  # (K,)
-        cand = self.candidates(robot.reshape(-1, 2), headings)  # (N, K, 2)
+        flat_discs = None if discs is None else discs.reshape(-1, *discs.shape[-2:])  # (N, D, 3)
+        cand = self.candidates(robot.reshape(-1, 2), headings, flat_discs)  # (N, K, 2)
         N, K = cand.shape[:2]
+        sensing = discs is not None and s.limited_sensing
         chunk = max(1, self.max_block // max(1, N * m * C))
         parts = []
         for k in range(0, K, chunk):
             c = cand[:, k : k + chunk]  # (N, k', 2)
             field = s.sensor.true_measurement(c, points).unflatten(-1, (m, C))  # (N, k', m, C)
-            gain = measurement_information(mass, field, self.bins)  # (N, k', m)
             w, _ = s.sensor.fisher_terms(c, points, s.noise_std)
             spread = torch.log1p(w.unflatten(-1, (m, C)) * cell_var)  # (N, k', m, C)
-            gain = gain - 0.5 * (mass.unsqueeze(1) * spread).sum(-1)
-            parts.append(gain.clamp_min(0.0).sum(-1))
-        return headings, torch.cat(parts, -1).reshape(*batch, K)
+            if not sensing:
+                gain = measurement_information(mass, field, self.bins)  # (N, k', m)
+                gain = gain - 0.5 * (mass.unsqueeze(1) * spread).sum(-1)
+                parts.append(gain.clamp_min(0.0).sum(-1))
+                continue
+            h = headings[k : k + chunk].expand(c.shape[:-1])  # (N, k')
+            q = s.sensing.probability(c, points, h, flat_discs.unsqueeze(1))  # (N, k', m C)
+            parts.append(self._sensing_gain(mass, q.unflatten(-1, (m, C)), field, spread))
+        gain = torch.cat(parts, -1)  # (N, K)
+        if discs is not None:
+            allowed = self.allowed(self.shortfall(robot.reshape(-1, 2), headings, cand))
+            gain = torch.where(allowed, gain, -torch.inf)
+        return headings, gain.reshape(*batch, K)
+
+    def _sensing_gain(self, mass, q, field, spread) -> torch.Tensor:
+        """``I(X; (D, Z))`` summed over targets: mass (N, m, C), detection probabilities ``q``,
+        ``field`` and cell-spread terms (N, k', m, C) -> (N, k')."""
+        w = mass.unsqueeze(1).double()  # (N, 1, m, C)
+        q = q.double()
+        wq = w * q
+        P = wq.sum(-1)  # (N, k', m): probability of a detection
+        miss = binary_entropy(P.clamp(0.0, 1.0)) - (w * binary_entropy(q)).sum(-1)
+        # The measurement's information under the detected branch, with weights w q / P (any
+        # weights where P = 0: they are multiplied by P).
+        detected = torch.where(P.unsqueeze(-1) > 0, wq / P.unsqueeze(-1).clamp_min(1e-300), w)
+        detected = detected.to(mass.dtype)
+        gain = measurement_information(detected, field, self.bins)  # (N, k', m)
+        gain = (gain - 0.5 * (detected * spread).sum(-1)).clamp_min(0.0)
+        total = miss.clamp_min(0.0) + P * gain.double()
+        return total.sum(-1).to(mass.dtype)
 
     def choose(self, headings: torch.Tensor, gain: torch.Tensor) -> torch.Tensor:
         """The heading taken given :meth:`information`'s headings (K,) and gains (*B, K): the

@@ -26,6 +26,14 @@ matters too: ``E[J]`` is dominated by hypotheses next to the robot (bearing info
 bearing, m = 2, 50 episodes: horizon 1 step 0.152, 4 steps 0.127, 8 steps (the default) 0.100,
 9 steps in 3 segments 0.089 at about 3x the cost.
 
+Worlds (:mod:`activeloc.world`): the plans move as the env moves the robot (a disc stops a step
+short), a plan whose first heading is blocked is never taken
+(:meth:`~activeloc.planners.base.Planner.allowed`), and with limited sensing each step's Fisher
+information about a hypothesis ``v`` counts with its detection probability ``q = p_d(|v - p|)
+visible(v | p, heading)`` from that step's position and heading: the expected information. Where
+no plan of an env detects any hypothesis (all scores would tie), the plans are scored as if every
+target were detected.
+
 Vectorized over envs, plans, targets and points; one Python loop runs over the plan's steps.
 """
 
@@ -128,6 +136,7 @@ class LookaheadPlanner(Planner):
         self.depth, self.branch_headings = depth, branch_headings
         self.segment_steps, self.num_points = segment_steps, num_points
         self.max_cells = max_cells
+        self.in_keys = ["robot_position", "log_belief", *self.world_keys()]
 
     def scores(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """First heading (S,) of every plan and its summed posterior-variance bound -> (*B, S).
@@ -139,6 +148,10 @@ class LookaheadPlanner(Planner):
         log_belief = td.get("log_belief")  # (*B, m, G, G)
         robot = td.get("robot_position")  # (*B, 2)
         batch, m, C = robot.shape[:-1], log_belief.shape[-3], self.num_points
+        discs = self.discs(td)
+        # (N, 1, D, 3): one world per env, shared by its plans
+        d = None if discs is None else discs.reshape(-1, 1, *discs.shape[-2:])
+        sensing = discs is not None and s.limited_sensing
         mass, cells, side = belief_support(log_belief, s.area_size, self.max_cells)
         cov = support_moments(mass, cells, side)  # 3 x (*B, m)
         j = [t.reshape(-1, 1, m, 1) for t in _inverse(*cov)]  # prior info, 3 x (N, 1, m, 1)
@@ -149,26 +162,48 @@ class LookaheadPlanner(Planner):
         first = self.headings(robot.device)  # (K,)
         later = candidate_headings(self.branch_headings, device=robot.device)  # (b,)
         q = s.motion_std**2
+        # With limited sensing, a second information per plan: the expected one (detections
+        # weighted by their probability); ``seen``: whether any plan of an env detects anything.
+        jq = list(j) if sensing else None
+        seen = torch.zeros(pos.shape[0], 1, dtype=torch.bool, device=pos.device)
         for level in range(self.depth):
             hs = first if level == 0 else later
             n_prev = pos.shape[1]
             # child c of parent p sits at p * len(hs) + c
             pos = pos.repeat_interleave(hs.shape[0], 1)
             j = [t.repeat_interleave(hs.shape[0], 1) for t in j]
+            if sensing:
+                jq = [t.repeat_interleave(hs.shape[0], 1) for t in jq]
             heading = hs.repeat(n_prev).expand(pos.shape[:-1])  # (N, S)
-            for _ in range(self.segment_steps):
-                pos = s.move(pos, heading)
+            for step in range(self.segment_steps):
+                pos = s.move(pos, heading, d)
+                if level == 0 and step == 0 and d is not None:
+                    allowed = self.allowed(self.shortfall(robot.reshape(-1, 2), first, pos))
                 if q > 0:  # prediction: the covariance grows by the motion covariance
                     cxx, cxy, cyy = _inverse(*j)
                     j = list(_inverse(cxx + q, cxy, cyy + q))
+                    if sensing:
+                        cxx, cxy, cyy = _inverse(*jq)
+                        jq = list(_inverse(cxx + q, cxy, cyy + q))
                 info = fisher.measurement_info(
                     s.sensor, pos, points, s.noise_std, self.min_distance
                 )  # (N, S, m C, 3)
                 W, zr, zi = info.unflatten(-2, (m, C)).double().unbind(-1)  # (N, S, m, C)
                 j = [j[0] + 0.5 * (W + zr), j[1] + 0.5 * zi, j[2] + 0.5 * (W - zr)]
+                if sensing:
+                    p_d = s.sensing.probability(pos, points, heading, d)  # (N, S, m C)
+                    seen |= (p_d > 0).flatten(1).any(-1, keepdim=True)
+                    p_d = p_d.unflatten(-1, (m, C)).double()
+                    W, zr, zi = p_d * W, p_d * zr, p_d * zi
+                    jq = [jq[0] + 0.5 * (W + zr), jq[1] + 0.5 * zi, jq[2] + 0.5 * (W - zr)]
         bound = (j[0] + j[2]) / (j[0] * j[2] - j[1].square())  # (N, S, m, C): tr J^-1
         bound = bound.mean(-1).sum(-1)  # (N, S)
+        if sensing:
+            bound_q = (jq[0] + jq[2]) / (jq[0] * jq[2] - jq[1].square())
+            bound = torch.where(seen, bound_q.mean(-1).sum(-1), bound)
         plans_per_heading = pos.shape[1] // first.shape[0]
+        if d is not None:  # the plans whose first heading is blocked
+            bound = torch.where(allowed.repeat_interleave(plans_per_heading, -1), bound, torch.inf)
         return first.repeat_interleave(plans_per_heading), bound.reshape(*batch, -1)
 
     def plan(self, td: TensorDictBase) -> torch.Tensor:

@@ -12,6 +12,16 @@ points at every step, O(T m) per env, then adds each candidate in O(1). For stat
 equals the incremental ``W, Z`` update; it is also what the other two cases need: with moving
 targets the oracle scores the path against where the targets are now, and ``fisher-estimate``
 scores it against the current estimates, which change from step to step.
+
+In a world (:mod:`activeloc.world`) the candidates move as the env moves the robot, blocked
+headings are never taken (:meth:`~activeloc.planners.base.Planner.allowed`), and the path's
+information counts only the measurements that detected their target (the ``detected`` flags,
+kept beside the positions). With limited sensing a candidate's measurement of target ``i``
+counts with its detection probability ``q_i = p_d(|x_i - p'|) visible(x_i | p', heading)`` at the
+target point ``x_i`` (the truth for the oracle, the estimate otherwise), its expected Fisher
+information ``q_i J(p', x_i)``. Where no allowed candidate can detect any target (every ``q_i``
+is 0, so every heading would score the same), the candidates are scored as if every target
+were detected, so that the robot still moves to where the geometry is best.
 """
 
 from __future__ import annotations
@@ -59,9 +69,14 @@ class FisherPlanner(Planner):
         self.target_key = target_key
         self.prior = prior
         self.in_keys = ["robot_position", "episode_step", target_key]
+        if s.world:
+            self.in_keys += [*self.world_keys(), "detected"]
         self.memory = PathMemory(s.max_steps, s.measure_at_reset)
 
     def plan(self, td: TensorDictBase) -> torch.Tensor:
+        discs = self.discs(td)
+        if discs is not None:
+            return self._plan_world(td, discs)
         s = self.settings
         robot = td.get("robot_position")  # (*B, 2)
         path, mask = self.memory.record(robot, td.get("episode_step"))  # (*B, T+1, 2), (*B, T+1)
@@ -81,6 +96,36 @@ class FisherPlanner(Planner):
             self.min_distance,
         )  # (*B, K, m, 3)
         cost = fisher.det(new, self.prior).reciprocal().sum(-1)  # (*B, K)
+        return headings[cost.argmin(-1)]
+
+    def _plan_world(self, td: TensorDictBase, discs: torch.Tensor) -> torch.Tensor:
+        s = self.settings
+        robot = td.get("robot_position")  # (*B, 2)
+        targets32 = td.get(self.target_key)  # (*B, m, 2)
+        detected = td.get("detected", None)
+        if detected is None:
+            detected = torch.ones(targets32.shape[:-1], dtype=torch.bool, device=robot.device)
+        path, mask = self.memory.record(robot, td.get("episode_step"), detected)  # mask per target
+        targets = targets32.double()
+        info = fisher.path_info(
+            s.sensor, path.double(), targets, s.noise_std, mask, min_distance=self.min_distance
+        )  # (*B, m, 3)
+        headings = self.headings(robot.device)  # (K,)
+        cand32 = self.candidates(robot, headings, discs)  # (*B, K, 2)
+        allowed = self.allowed(self.shortfall(robot, headings, cand32))  # (*B, K)
+        new = fisher.measurement_info(
+            s.sensor, cand32.double(), targets.unsqueeze(-3), s.noise_std, self.min_distance
+        )  # (*B, K, m, 3)
+        cost = fisher.det(info.unsqueeze(-3) + new, self.prior).reciprocal().sum(-1)  # (*B, K)
+        if s.limited_sensing:
+            q = s.sensing.probability(
+                cand32, targets32.unsqueeze(-3), headings.expand(allowed.shape), discs.unsqueeze(-3)
+            )  # (*B, K, m)
+            expected = info.unsqueeze(-3) + q.unsqueeze(-1).double() * new
+            cost_q = fisher.det(expected, self.prior).reciprocal().sum(-1)
+            seen = ((q > 0) & allowed.unsqueeze(-1)).flatten(-2).any(-1, keepdim=True)  # (*B, 1)
+            cost = torch.where(seen, cost_q, cost)
+        cost = torch.where(allowed, cost, torch.inf)
         return headings[cost.argmin(-1)]
 
 
