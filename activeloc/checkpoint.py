@@ -158,7 +158,12 @@ class DeployedActor(TensorDictModuleBase):
 
         self.spec = spec
         parts = observation_transforms(
-            spec.obs, spec.sensor, spec.area_size, spec.max_steps, **spec.observation_kwargs()
+            spec.obs,
+            spec.sensor,
+            spec.area_size,
+            spec.max_steps,
+            **spec.observation_kwargs(),
+            max_range=spec.max_range,
         )
         self.observe = Compose(*parts)
         made = {k for t in parts for k in t.out_keys}
@@ -201,6 +206,17 @@ def _check_env(spec: ModelSpec, env, path) -> None:
         warnings.warn(
             f"{where} was trained with sensor={spec.sensor!r}; running it with {p.sensor!r}",
             stacklevel=3,
+        )
+    world = p.num_obstacles > 0 or p.limited_sensing or getattr(env, "world", False)
+    if spec.world_obs != world:
+        trained = "a world (obstacles or limited sensing)" if spec.world_obs else "the empty world"
+        raise CheckpointError(
+            f"{where} was trained in {trained}; its observation has no counterpart in this env"
+        )
+    if spec.world_obs and spec.max_range != p.max_range:
+        raise CheckpointError(
+            f"{where} reads a range finder capped at max_range={spec.max_range}; the env has "
+            f"max_range={p.max_range}"
         )
     if spec.time_feature and p.max_steps != spec.max_steps:
         raise CheckpointError(

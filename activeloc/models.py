@@ -149,6 +149,12 @@ class ModelSpec:
     # beside the image latent, in place of robot_position / time_left / belief_stats; an image
     # actor then has a fixed m. None: true for the image, false for the multimodal vector
     vector: bool | None = None
+    # A world with obstacles or limited sensing (the env's, not a choice): the image gains the
+    # obstacle channel and the multimodal vector the detections (2 m) and ``num_rays``
+    # range-finder readings, capped at the env's ``max_range``
+    world_obs: bool = False
+    num_rays: int = 8
+    max_range: float | None = None
 
     def __post_init__(self):
         if self.vector is None:
@@ -186,6 +192,7 @@ class ModelSpec:
             "robot_channel",
             "estimates",
             "vector",
+            "world_obs",
         ):
             if not isinstance(getattr(self, name), bool):
                 fail(name, "true or false")
@@ -211,6 +218,11 @@ class ModelSpec:
                 fail("actor_net", "'mlp' for obs='image' (target_sum splits the multimodal vector)")
             if self.heading != "atan2":
                 fail("actor_net", "'mlp' with heading='tanh' (target_sum gives an (x, y) heading)")
+        if self.world_obs and self.actor_net == "target_sum":
+            fail("actor_net", "'mlp' in a world (target_sum has no slot for the range finder)")
+        nr = self.num_rays
+        if isinstance(nr, bool) or not isinstance(nr, int) or nr < 1:
+            fail("num_rays", "an integer >= 1")
         hb = self.heading_bins
         if isinstance(hb, bool) or not isinstance(hb, int) or hb < 4:
             fail("heading_bins", "an integer >= 4")
@@ -242,6 +254,8 @@ class ModelSpec:
             belief_stats=self.belief_stats,
             time_feature=self.time_feature,
             vector=self.vector,
+            world_obs=self.world_obs,
+            num_rays=self.num_rays,
         )
 
     @property
@@ -264,8 +278,10 @@ class ModelSpec:
 
     def observation_size(self) -> int:
         """Width D of the multimodal vector: the robot position (2), the per-target blocks
-        (:meth:`target_blocks`, m values each) and 1 with ``time_feature``."""
-        return 2 + sum(self.target_blocks()) * self.num_targets + int(self.time_feature)
+        (:meth:`target_blocks`, m values each), in a world (``world_obs``) the detections
+        (2 m) and range finder (``num_rays``), and 1 with ``time_feature``."""
+        world = 2 * self.num_targets + self.num_rays if self.world_obs else 0
+        return 2 + sum(self.target_blocks()) * self.num_targets + world + int(self.time_feature)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -399,7 +415,7 @@ class ImageStateEncoder(nn.Module):
 
     def __init__(self, spec: ModelSpec):
         super().__init__()
-        c = 1 + int(spec.robot_channel)
+        c = 1 + int(spec.robot_channel) + int(spec.world_obs)  # + the obstacle channel
         if spec.encoder == "resnet34":
             self.trunk = ResNet34Trunk(in_channels=c)
         else:

@@ -511,7 +511,7 @@ def finish_run(cfg, run_dir: Path, ckpt_path: Path, logger, device, progress, la
     print(
         f"run folder: {run_dir}\nevaluate with: python -m activeloc.evaluate --policy checkpoint "
         f"--checkpoint {ckpt_path} --grid-size {cfg.env.grid_size} "
-        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}"
+        f"--num-targets {cfg.env.num_targets} --sensor {cfg.env.sensor}{_env_flags(cfg)}"
     )
     return {
         "run_dir": str(run_dir),
@@ -532,3 +532,17 @@ def run_or_exit(train, cfg) -> None:
         sys.exit(2)
     finally:
         release_run_dir()
+
+
+def _env_flags(cfg) -> str:
+    """The evaluation CLI's ``--env`` flags for the run's ``env.extra`` fields."""
+
+    def text(v):
+        if isinstance(v, bool):
+            return str(v).lower()
+        if isinstance(v, (list, tuple)):
+            return ",".join(str(x) for x in v)
+        return "none" if v is None else str(v)
+
+    extra = cfg.env.get("extra") or {}
+    return "".join(f" --env {k}={text(v)}" for k, v in extra.items())
