@@ -23,7 +23,12 @@ the error uses the truth, which is never part of the observation. ``check_env`` 
 action space is not [-1, 1]; that is expected (SB3's TD3/SAC rescale to the bounds themselves).
 
 Registered ids (at ``import activeloc.gym``): ``activeloc/Bearing-v0``, ``activeloc/Range-v0``,
-``activeloc/BearingImage-v0``, ``activeloc/RangeImage-v0``; keywords pass through to the env::
+``activeloc/BearingImage-v0``, ``activeloc/RangeImage-v0`` in the empty square, and
+``activeloc/BearingForest-v0``, ``activeloc/RangeForest-v0`` with obstacles: a dense random forest
+drawn each episode (``num_obstacles=activeloc.world.FORESTS["dense"]``, 24 discs) and a sensor
+that reaches ``max_range=8.0`` and sees no target behind a disc (``line_of_sight=True``), the
+multimodal observation. Keywords pass through to the env and override the id's own (fixed
+obstacles need ``num_obstacles=0`` next to ``obstacles=`` or ``occupancy_grid=``)::
 
     import gymnasium, activeloc.gym
     env = gymnasium.make("activeloc/Bearing-v0", num_targets=2, grid_size=32)
@@ -63,6 +68,7 @@ from torchrl.data import Bounded
 from activeloc.env import ActiveLocalizationEnv
 from activeloc.render import render_frame
 from activeloc.transforms import make_env
+from activeloc.world import FORESTS
 
 __all__ = [
     "ActiveLocalizationGymEnv",
@@ -79,11 +85,16 @@ OBS_VARIANTS = {
     "dict": ("image", {"image": "belief_image", "robot_position": "robot_position"}),
 }
 _SINGLE_KEY = {"observation": "observation", "image": "belief_image"}
+# A dense random forest (drawn anew each episode), a sensor that reaches 8 m and that obstacles
+# hide targets from (see activeloc.world).
+_FOREST = {"num_obstacles": FORESTS["dense"], "max_range": 8.0, "line_of_sight": True}
 ENV_IDS = {
     "activeloc/Bearing-v0": {"sensor": "bearing", "obs": "observation"},
     "activeloc/Range-v0": {"sensor": "range", "obs": "observation"},
     "activeloc/BearingImage-v0": {"sensor": "bearing", "obs": "image"},
     "activeloc/RangeImage-v0": {"sensor": "range", "obs": "image"},
+    "activeloc/BearingForest-v0": {"sensor": "bearing", "obs": "observation", **_FOREST},
+    "activeloc/RangeForest-v0": {"sensor": "range", "obs": "observation", **_FOREST},
 }
 _METADATA = {"render_modes": ["rgb_array"], "render_fps": 4}
 # What **env_kwargs may hold: the env's own keywords and the EnvParams fields, in that order

@@ -53,6 +53,47 @@ def test_check_env_passes_for_every_registered_id(env_id):
     env.close()
 
 
+def test_forest_ids_are_dense_forests_with_a_limited_sensor():
+    from activeloc.world import FORESTS
+
+    for sensor in ("bearing", "range"):
+        env = gymnasium.make(f"activeloc/{sensor.capitalize()}Forest-v0", **SMALL).unwrapped
+        p = env.params
+        assert (p.sensor, p.num_obstacles) == (sensor, FORESTS["dense"])
+        assert p.max_range == 8.0 and p.line_of_sight
+        base = env.torchrl_env.base_env
+        assert base.world
+        env.reset(seed=0)
+        state = env._core.state
+        assert state["obstacles"].shape == (FORESTS["dense"], 3)
+        # the forest is drawn per episode, from the env's generator
+        first = state["obstacles"].clone()
+        env.reset()
+        assert not torch.equal(env._core.state["obstacles"], first)
+        env.reset(seed=0)
+        assert torch.equal(env._core.state["obstacles"], first)
+        # a far or hidden target is missed: its measurement is 0 and the info reports it anyway
+        for _ in range(10):
+            *_, info = env.step(np.array([0.3], np.float32))
+            td = env._core.state
+            assert (td["measurement"][~td["detected"]] == 0).all()
+            assert info["localization_error"].shape == (2,)
+    # the frame draws the episode (obstacles included)
+    env = gymnasium.make(
+        "activeloc/BearingForest-v0", render_mode="rgb_array", render_size=64, **SMALL
+    )
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (64, 64, 3) and frame.dtype == np.uint8 and frame.std() > 0
+    # a keyword overrides the id's own: fixed discs instead of the forest
+    discs = torch.tensor([[5.0, 5.0, 1.0]])
+    env = gymnasium.make("activeloc/RangeForest-v0", num_obstacles=0, obstacles=discs, **SMALL)
+    env.reset(seed=1)
+    assert torch.equal(env.unwrapped._core.state["obstacles"], discs)
+    with pytest.raises(ValueError, match="not both"):
+        gymnasium.make("activeloc/RangeForest-v0", obstacles=discs, **SMALL)
+
+
 def test_check_env_passes_for_the_dict_variant_with_float_images():
     env = agym.ActiveLocalizationGymEnv("dict", image_dtype="float32", **SMALL)
     with warnings.catch_warnings():
@@ -93,8 +134,9 @@ def _steps(env, key, actions):
 def test_torchrl_gymenv_round_trip_for_every_registered_id(env_id):
     # Our TorchRL env -> the Gymnasium adapter -> TorchRL's GymEnv: the specs check out and the
     # trajectory is the one of the TorchRL env it started from (same seed, same headings).
-    kw = {"num_targets": 2, "grid_size": 32, "sensor": agym.ENV_IDS[env_id]["sensor"]}
-    obs = agym.ENV_IDS[env_id]["obs"]
+    registered = dict(agym.ENV_IDS[env_id])
+    obs = registered.pop("obs")
+    kw = {"num_targets": 2, "grid_size": 32, **registered}
     if obs == "image":
         kw["image_size"] = 16
     check_env_specs(GymEnv(env_id, **kw), seed=0)  # GymEnv passes frameskip: refused, dropped
