@@ -8,10 +8,12 @@ the whole batch in one call to the batched env, with no Python loop over sub-env
 ``obs=``           observation space             content
 =================  ============================  ==============================================
 ``"observation"``  Box (2 + 4m,) float32         ``MultimodalObservation`` (normalized; 2 + 3m
-                                                 with ``bearing_encoding="angle"``)
+                                                 with ``bearing_encoding="angle"``; + 2m + D in
+                                                 a world: detections, range finder)
 ``"image"``        Box (1, S, S) uint8           ``BeliefImage``, channel first (SB3's
                                                  ``CnnPolicy``); float32 in [0, 1] with
-                                                 ``image_dtype="float32"``
+                                                 ``image_dtype="float32"``; (2, S, S) in a
+                                                 world (the obstacle channel)
 ``"dict"``         Dict(image, robot_position)   the image plus the raw position in [0, L]^2,
                                                  the paper's CNN input (SB3 ``MultiInputPolicy``)
 =================  ============================  ==============================================
@@ -261,6 +263,9 @@ class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
         image_size, image_dtype, antialias: of the belief image (``image_dtype``: ``"uint8"``
             default, or ``"float32"``; see :class:`~activeloc.transforms.BeliefImage`).
         normalize, bearing_encoding: of the observation vector.
+        world_obs, num_rays: in a world with obstacles or limited sensing, whether the
+            observation has the world's parts (default None: in a world it does) and the range
+            finder's number of directions D (see :func:`activeloc.transforms.make_env`).
         **env_kwargs: :class:`~activeloc.env.ActiveLocalizationEnv` keywords (``num_targets``,
             ``sensor``, ``grid_size``, ``max_steps``, ``terminate_error``, ``device``, ...).
     """
@@ -277,6 +282,8 @@ class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
         antialias: bool = True,
         normalize: bool = True,
         bearing_encoding: str = "cossin",
+        world_obs: bool | None = None,
+        num_rays: int = 8,
         render_size: int = 400,
         **env_kwargs,
     ):
@@ -293,6 +300,8 @@ class ActiveLocalizationGymEnv(_CoreAccess, gymnasium.Env):
             antialias=antialias,
             normalize=normalize,
             bearing_encoding=bearing_encoding,
+            world_obs=world_obs,
+            num_rays=num_rays,
         )
         self._core = _Core(obs, (), options, env_kwargs)
         self.observation_space = self._core.observation_space
@@ -350,6 +359,8 @@ class ActiveLocalizationVectorEnv(_CoreAccess, VectorEnv):
         antialias: bool = True,
         normalize: bool = True,
         bearing_encoding: str = "cossin",
+        world_obs: bool | None = None,
+        num_rays: int = 8,
         render_size: int = 400,
         **env_kwargs,
     ):
@@ -367,6 +378,8 @@ class ActiveLocalizationVectorEnv(_CoreAccess, VectorEnv):
             antialias=antialias,
             normalize=normalize,
             bearing_encoding=bearing_encoding,
+            world_obs=world_obs,
+            num_rays=num_rays,
         )
         self._core = _Core(obs, (num_envs,), options, env_kwargs)
         self.single_observation_space = self._core.observation_space

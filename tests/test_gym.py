@@ -78,6 +78,22 @@ def test_forest_ids_are_dense_forests_with_a_limited_sensor():
             td = env._core.state
             assert (td["measurement"][~td["detected"]] == 0).all()
             assert info["localization_error"].shape == (2,)
+    # the observation has the world's parts: detections, steps since, 8 range-finder readings
+    m = SMALL["num_targets"]
+    env = gymnasium.make("activeloc/BearingForest-v0", **SMALL)
+    assert env.observation_space.shape == (2 + 4 * m + 2 * m + 8,)
+    obs, _ = env.reset(seed=0)
+    assert obs in env.observation_space
+    state = env.unwrapped._core.state
+    np.testing.assert_array_equal(obs[2 + 4 * m : 2 + 5 * m], state["detected"].float())
+    env = gymnasium.make("activeloc/RangeForest-v0", num_rays=4, **SMALL)
+    assert env.observation_space.shape == (2 + 3 * m + 2 * m + 4,)
+    env = gymnasium.make("activeloc/RangeForest-v0", world_obs=False, **SMALL)
+    assert env.observation_space.shape == (2 + 3 * m,)
+    envs = gymnasium.make_vec("activeloc/BearingForest-v0", num_envs=3, obs="image", **SMALL)
+    assert envs.single_observation_space.shape == (2, 36, 36)
+    obs, _ = envs.reset(seed=0)
+    assert obs.shape == (3, 2, 36, 36) and obs in envs.observation_space
     # the frame draws the episode (obstacles included)
     env = gymnasium.make(
         "activeloc/BearingForest-v0", render_mode="rgb_array", render_size=64, **SMALL
