@@ -316,3 +316,16 @@ def test_planners_run_in_worlds_on_cuda(name):
     assert b.device.type == "cuda"
     # The same decision up to near-ties broken by float rounding.
     assert (a - b.cpu()).abs().lt(1e-4).float().mean() >= 2 / 3
+
+
+@pytest.mark.parametrize(
+    "name", ["random", "fisher-estimate", "offline-fisher", "greedy-local", "lookahead"]
+)
+def test_planners_run_with_limited_sensing_and_no_obstacles(name):
+    env = ActiveLocalizationEnv(
+        2, grid_size=24, batch_size=(3,), seed=0, max_range=8.0, line_of_sight=True
+    )
+    assert env.world and env.num_discs == 0
+    planner = make_planner(name, env, **({"seed": 0} if name == "random" else {}))
+    td = env.rollout(3, planner)
+    assert torch.isfinite(td["action"]).all()

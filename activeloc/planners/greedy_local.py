@@ -279,7 +279,8 @@ class GreedyLocalPlanner(Planner):
         cell_var = cell.reshape(-1, 1, m, 1) ** 2 / 12.0  # (N, 1, m, 1)
         points = points.reshape(-1, 1, m * C, 2)  # (N, 1, m C, 2)
         headings = self.headings(robot.device)  # (K,)
-        flat_discs = None if discs is None else discs.reshape(-1, *discs.shape[-2:])  # (N, D, 3)
+        # (N, D, 3)
+        flat_discs = None if discs is None else discs.reshape(mass.shape[0], *discs.shape[-2:])
         cand = self.candidates(robot.reshape(-1, 2), headings, flat_discs)  # (N, K, 2)
         N, K = cand.shape[:2]
         sensing = discs is not None and s.limited_sensing

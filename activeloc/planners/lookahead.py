@@ -150,7 +150,8 @@ class LookaheadPlanner(Planner):
         batch, m, C = robot.shape[:-1], log_belief.shape[-3], self.num_points
         discs = self.discs(td)
         # (N, 1, D, 3): one world per env, shared by its plans
-        d = None if discs is None else discs.reshape(-1, 1, *discs.shape[-2:])
+        n = robot.reshape(-1, 2).shape[0]
+        d = None if discs is None else discs.reshape(n, 1, *discs.shape[-2:])
         sensing = discs is not None and s.limited_sensing
         mass, cells, side = belief_support(log_belief, s.area_size, self.max_cells)
         cov = support_moments(mass, cells, side)  # 3 x (*B, m)
