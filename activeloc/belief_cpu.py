@@ -1,4 +1,6 @@
-"""The measurement step's CPU kernel: the C++ torch op ``torch.ops.activeloc.measure``.
+"""The belief's CPU kernels: the C++ torch ops ``torch.ops.activeloc.measure`` (the measurement
+step, with detections and misses in worlds with limited sensing), ``predict`` (the Bayes
+prediction) and ``detection`` (every cell's detection probability).
 
 The source is ``activeloc/csrc/belief_step.cpp``. :func:`load` builds it on first use with
 :func:`torch.utils.cpp_extension.load` (the system's C++ compiler and ``ninja``; about half a
@@ -12,6 +14,11 @@ What one call does, per env: the field (polynomial atan2 or hypot) row by row, t
 every target into a per-thread scratch copy with the row maxima, then the max-normalized
 belief streamed to ``out`` (non-temporal stores on x86), the argmax cell and the image mean:
 one read of the belief and one write of the output. See the source's header.
+
+The detection plane decides most cells from intervals per row (the range, the field of view and
+each disc's shadow are each one or two intervals of a row, computed in double precision) and
+evaluates :func:`activeloc.world.visible`'s float32 formula only near their edges, so it agrees
+with :func:`activeloc.world.detection_plane` except at cells within float rounding of an edge.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ import torch
 
 from activeloc.sensors import _ATAN_COEFFS
 
-__all__ = ["load", "available", "measure", "predict", "BuildError"]
+__all__ = ["load", "available", "measure", "predict", "detection", "BuildError"]
 
 SOURCE = Path(__file__).with_name("csrc") / "belief_step.cpp"
 # -fno-trapping-math lets the selects of the atan2 and the clamps vectorize; no code here reads
@@ -104,10 +111,15 @@ def _register_fake():
     # The op only writes its out-arguments: under torch.compile's tracing there is nothing to do.
     if not hasattr(torch.library, "register_fake"):
         return
-    try:
-        torch.library.register_fake("activeloc::measure", lambda *args: None)
-    except RuntimeError:  # already registered in this process
-        pass
+    for op in ("activeloc::measure", "activeloc::detection"):
+        try:
+            torch.library.register_fake(op, _no_output)
+        except RuntimeError:  # already registered in this process
+            pass
+
+
+def _no_output(*args, **kwargs):
+    return None
 
 
 _WARNED = False
@@ -127,7 +139,19 @@ def available() -> bool:
 
 
 def measure(
-    lb, robot, centres, z, out, cells, image_mean, noise_std, field_kind, periodic, stats=None
+    lb,
+    robot,
+    centres,
+    z,
+    out,
+    cells,
+    image_mean,
+    noise_std,
+    field_kind,
+    periodic,
+    stats=None,
+    detected=None,
+    detection=None,
 ):
     """Run the op on a flat batch ``lb`` (n, m, G, G) measured from ``robot`` (n, 2) with ``z``
     (n, m); ``centres`` (G,) are the cell centres along either axis, ``field_kind`` 1 for the
@@ -135,6 +159,10 @@ def measure(
     tensors. Writes ``out`` (like ``lb``), ``cells`` (the argmax (row, col), int64 (n, m, 2)),
     ``image_mean`` (n,) and ``stats`` (n, m, 6: the fields of
     :class:`~activeloc.belief.BeliefStatistics`), each unless it is None.
+
+    ``detected`` (n, m) bool and ``detection`` (n, G, G), given together: the update with
+    detections and misses of :func:`activeloc.belief.sensing_measurement_step` (``z`` of a
+    missed target is not read).
     """
     load()
     empty = lb.new_empty(0)
@@ -151,6 +179,28 @@ def measure(
         cells,
         image_mean if image_mean is not None else empty,
         stats if stats is not None else empty,
+        detected,
+        detection,
+    )
+
+
+def detection(sensing, robot, heading, discs, centres, out):
+    """Every cell's detection probability ``q(v)`` (:func:`activeloc.world.detection_plane`)
+    into ``out`` (n, G, G), for the :class:`~activeloc.world.SensingParams` ``sensing``, robots
+    ``robot`` (n, 2) with ``heading`` (n,) among ``discs`` (n, K, 3), on the grid whose cell
+    centres along either axis are ``centres`` (G,). Contiguous float32 CPU tensors."""
+    load()
+    torch.ops.activeloc.detection(
+        robot,
+        heading,
+        discs,
+        centres,
+        None if sensing.max_range is None else float(sensing.max_range),
+        None if sensing.fov is None else float(sensing.fov),
+        bool(sensing.line_of_sight),
+        float(sensing.detection_prob),
+        None if sensing.detection_decay is None else float(sensing.detection_decay),
+        out,
     )
 
 

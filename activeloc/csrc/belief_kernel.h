@@ -5,6 +5,14 @@
 // reading of each cell from the robot) and the reading z_i:
 //
 //   u = log_belief + scale * residual(f, z_i)^2        (scale = -1 / (2 sigma^2))
+//
+// or, with detections (worlds with limited sensing: q is the env's detection-probability plane,
+// shared by its targets, and the floor is activeloc.world.SENSING_FLOOR):
+//
+//   u = log_belief + log max(q, floor) + scale * residual(f, z_i)^2   (target i detected)
+//   u = log_belief + log max(1 - q, floor)                           (target i missed)
+//
+// then in either case
 //   out = u - max(u)                                    (max-normalized log belief)
 //   cell = first maximal cell, row-major                (the argmax estimate)
 //   image = sum_i exp(out_i);  image_mean = mean(image) / max(image)   (when asked)
@@ -14,7 +22,9 @@
 // where the CPU has them, so the output's cache lines are never fetched). Each env runs in two
 // sweeps:
 //
-//   A. row by row: the field row (in L1, shared by the targets), then u of every target into a
+//   A. row by row: the field row (in L1, shared by the targets; with detections, also the row's
+//      two log factors, and the field only when a target was detected), then u of every target
+//      into a
 //      per-thread scratch copy of the env (m G^2 floats, in L2 / L3) and the row's maximum;
 //      then each target's peak and argmax from the row maxima;
 //   B. 16 rows at a time: u - peak of each target streamed to out, then, when the image or
@@ -114,6 +124,39 @@ ACTIVELOC_FINITE float update_row(float* __restrict dst, const float* __restrict
       d = w < d ? w : d;
     }
     const float u = lb[c] + s * (d * d);
+    dst[c] = u;
+    top = u > top ? u : top;
+  }
+  return top;
+}
+
+// u = lb + (s * residual(f, z)^2 + ld) into dst, a detected target's row; returns its maximum.
+template <bool Periodic>
+ACTIVELOC_FINITE float update_row_detected(float* __restrict dst, const float* __restrict lb,
+                                           const float* __restrict f,
+                                           const float* __restrict ld, float z, float s,
+                                           int64_t n) {
+  float top = -std::numeric_limits<float>::max();
+  for (int64_t c = 0; c < n; ++c) {
+    float d = f[c] - z;
+    if (Periodic) {
+      d = d < 0.0f ? -d : d;
+      const float w = 6.283185307179586f - d;
+      d = w < d ? w : d;
+    }
+    const float u = lb[c] + (s * (d * d) + ld[c]);
+    dst[c] = u;
+    top = u > top ? u : top;
+  }
+  return top;
+}
+
+// u = lb + lm into dst, a missed target's row; returns its maximum.
+ACTIVELOC_FINITE inline float update_row_missed(float* __restrict dst, const float* __restrict lb,
+                                                const float* __restrict lm, int64_t n) {
+  float top = -std::numeric_limits<float>::max();
+  for (int64_t c = 0; c < n; ++c) {
+    const float u = lb[c] + lm[c];
     dst[c] = u;
     top = u > top ? u : top;
   }
@@ -262,9 +305,120 @@ inline void stream_fence() {
 #endif
 }
 
+// log(x) for normal x > 0: x = 2^e m with m in [sqrt(1/2), sqrt(2)), log(1 + f) = f - f^2 / 2
+// + f^3 P(f) with f = m - 1 (P fitted on that interval: within 4e-8 of log1p).
+inline float log_pos(float x) {
+  int bits = __builtin_bit_cast(int, x);
+  int e = ((bits >> 23) & 0xff) - 127;
+  float m = __builtin_bit_cast(float, (bits & 0x007fffff) | 0x3f800000);
+  if (m > 1.41421356f) {
+    m *= 0.5f;
+    e += 1;
+  }
+  const float f = m - 1.0f;
+  float p = -0.0810227021574974f;
+  p = p * f + 0.1271267831325531f;
+  p = p * f - 0.12972144782543182f;
+  p = p * f + 0.14202114939689636f;
+  p = p * f - 0.166422501206398f;
+  p = p * f + 0.20001471042633057f;
+  p = p * f - 0.2500029504299164f;
+  p = p * f + 0.333333283662796f;
+  const float f2 = f * f;
+  return (f - 0.5f * f2 + f2 * f * p) + static_cast<float>(e) * 0.693147180559945f;
+}
+
+#if defined(__AVX2__) && defined(__FMA__)
+// log_pos on 8 lanes, the same steps.
+inline __m256 log8_pos(__m256 x) {
+  const __m256 one = _mm256_set1_ps(1.0f);
+  const __m256 sqrt2 = _mm256_set1_ps(1.41421356f), half = _mm256_set1_ps(0.5f);
+  const __m256i bits = _mm256_castps_si256(x);
+  __m256 e = _mm256_cvtepi32_ps(
+      _mm256_sub_epi32(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(127)));
+  __m256 m = _mm256_castsi256_ps(_mm256_or_si256(
+      _mm256_and_si256(bits, _mm256_set1_epi32(0x007fffff)), _mm256_set1_epi32(0x3f800000)));
+  const __m256 big = _mm256_cmp_ps(m, sqrt2, _CMP_GT_OQ);
+  m = _mm256_blendv_ps(m, _mm256_mul_ps(m, half), big);
+  e = _mm256_add_ps(e, _mm256_and_ps(big, one));
+  const __m256 f = _mm256_sub_ps(m, one), f2 = _mm256_mul_ps(f, f);
+  __m256 p = _mm256_set1_ps(-0.0810227021574974f);
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.1271267831325531f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.12972144782543182f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.14202114939689636f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.166422501206398f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.20001471042633057f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.2500029504299164f));
+  p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.333333283662796f));
+  const __m256 y = _mm256_fmadd_ps(_mm256_mul_ps(f2, f), p, _mm256_fnmadd_ps(half, f2, f));
+  return _mm256_fmadd_ps(e, _mm256_set1_ps(0.693147180559945f), y);
+}
+#endif
+
+// The two log factors of one row of the detection plane q: ld = log max(q, floor) (a detected
+// target) and lm = log max(1 - q, floor) (a missed one), each only where asked for.
+//
+// q is mostly made of runs of one value (0 out of sight, the detection probability in sight,
+// unless it decays with distance), so an 8-cell group of one value takes the logs of the last
+// such group (kept in *cache between rows) instead of computing them again.
+constexpr float kSensingFloor = 1e-6f;  // activeloc.world.SENSING_FLOOR
+
+#if defined(__AVX2__) && defined(__FMA__)
+struct LogCache {
+  __m256 q, ld, lm;
+};
+
+inline void logs8(__m256 x, __m256* ld, __m256* lm) {
+  const __m256 floor = _mm256_set1_ps(kSensingFloor);
+  *ld = log8_pos(_mm256_max_ps(x, floor));
+  *lm = log8_pos(_mm256_max_ps(_mm256_sub_ps(_mm256_set1_ps(1.0f), x), floor));
+}
+
+inline LogCache log_cache() {  // starts with q = 0
+  LogCache c;
+  c.q = _mm256_setzero_ps();
+  logs8(c.q, &c.ld, &c.lm);
+  return c;
+}
+#else
+struct LogCache {};
+inline LogCache log_cache() { return {}; }
+#endif
+
+inline void sensing_logs_row(float* __restrict ld, float* __restrict lm, const float* __restrict q,
+                             int64_t n, LogCache* cache) {
+  int64_t c = 0;
+#if defined(__AVX2__) && defined(__FMA__)
+  for (; c + 8 <= n; c += 8) {
+    const __m256 x = _mm256_loadu_ps(q + c);
+    if (_mm256_movemask_ps(_mm256_cmp_ps(x, cache->q, _CMP_EQ_OQ)) != 0xff) {
+      __m256 a, b;
+      logs8(x, &a, &b);
+      const __m256 first = _mm256_permutevar8x32_ps(x, _mm256_setzero_si256());
+      if (_mm256_movemask_ps(_mm256_cmp_ps(x, first, _CMP_EQ_OQ)) != 0xff) {
+        _mm256_storeu_ps(ld + c, a);
+        _mm256_storeu_ps(lm + c, b);
+        continue;
+      }
+      *cache = {x, a, b};  // a group of one value: the next ones of that value reuse it
+    }
+    _mm256_storeu_ps(ld + c, cache->ld);
+    _mm256_storeu_ps(lm + c, cache->lm);
+  }
+#else
+  (void)cache;
+#endif
+  for (; c < n; ++c) {
+    const float x = q[c], y = 1.0f - x;
+    ld[c] = log_pos(x > kSensingFloor ? x : kSensingFloor);
+    lm[c] = log_pos(y > kSensingFloor ? y : kSensingFloor);
+  }
+}
+
 // One env's inputs and outputs: log_belief and out (m, G, G), robot (2,), z (m,), cells
 // (m, 2), image_mean (a float) and stats (m, 6: mean x, mean y, std x, std y, correlation,
-// entropy), each null when not wanted.
+// entropy), each null when not wanted; with detections, detected (m) and the detection
+// probability plane q (G, G), else both null.
 struct Env {
   const float* lb;
   const float* robot;
@@ -273,6 +427,8 @@ struct Env {
   int64_t* cells;
   float* image_mean;
   float* stats;
+  const bool* detected = nullptr;
+  const float* q = nullptr;
 };
 
 struct Problem {
@@ -286,7 +442,7 @@ struct Problem {
 // Per-thread working memory: u (m G^2) and the row maxima (m G), the peaks (m), the field row,
 // and a block of rows for the image and the streamed stores.
 struct Scratch {
-  std::vector<float> u, rowmax, peak, field, img, dx;
+  std::vector<float> u, rowmax, peak, field, img, dx, ld, lm;
   std::vector<double> moments;  // per target: e, e dx, e dx^2, e dy, e dy^2, e dx dy, e v
 };
 
@@ -296,7 +452,11 @@ inline Scratch& scratch_for(int64_t m, int64_t G) {
   if (s.u.size() < cells) s.u.resize(cells);
   if (s.rowmax.size() < static_cast<size_t>(m * G)) s.rowmax.resize(m * G);
   if (s.peak.size() < static_cast<size_t>(m)) s.peak.resize(m);
-  if (s.field.size() < static_cast<size_t>(G)) s.field.resize(G);
+  if (s.field.size() < static_cast<size_t>(G)) {
+    s.field.resize(G);
+    s.ld.resize(G);
+    s.lm.resize(G);
+  }
   if (s.img.size() < static_cast<size_t>(kBlock * G)) s.img.resize(kBlock * G);
   if (s.dx.size() < static_cast<size_t>(m * G)) s.dx.resize(m * G);
   if (s.moments.size() < static_cast<size_t>(7 * m)) s.moments.resize(7 * m);
@@ -311,12 +471,36 @@ inline void measure_env(const Problem& p, const Env& e) {
   float* rowmax = w.rowmax.data();
   float* field = w.field.data();
   // A: u and the row maxima.
-  for (int64_t r = 0; r < G; ++r) {
-    field_row(field, p.xs, p.xs[r] - e.robot[1], e.robot[0], G, p.kind);
-    for (int64_t i = 0; i < p.m; ++i) {
-      const int64_t at = i * C + r * G;
-      rowmax[i * G + r] = p.periodic ? update_row<true>(u + at, e.lb + at, field, e.z[i], p.s, G)
-                                     : update_row<false>(u + at, e.lb + at, field, e.z[i], p.s, G);
+  if (e.q == nullptr) {
+    for (int64_t r = 0; r < G; ++r) {
+      field_row(field, p.xs, p.xs[r] - e.robot[1], e.robot[0], G, p.kind);
+      for (int64_t i = 0; i < p.m; ++i) {
+        const int64_t at = i * C + r * G;
+        rowmax[i * G + r] = p.periodic
+                                ? update_row<true>(u + at, e.lb + at, field, e.z[i], p.s, G)
+                                : update_row<false>(u + at, e.lb + at, field, e.z[i], p.s, G);
+      }
+    }
+  } else {  // with detections: the field and each log factor only where a target needs it
+    bool any_detected = false;
+    for (int64_t i = 0; i < p.m; ++i) any_detected = any_detected || e.detected[i];
+    float* ld = w.ld.data();
+    float* lm = w.lm.data();
+    LogCache cache = log_cache();
+    for (int64_t r = 0; r < G; ++r) {
+      sensing_logs_row(ld, lm, e.q + r * G, G, &cache);
+      if (any_detected) field_row(field, p.xs, p.xs[r] - e.robot[1], e.robot[0], G, p.kind);
+      for (int64_t i = 0; i < p.m; ++i) {
+        const int64_t at = i * C + r * G;
+        float top;
+        if (!e.detected[i])
+          top = update_row_missed(u + at, e.lb + at, lm, G);
+        else if (p.periodic)
+          top = update_row_detected<true>(u + at, e.lb + at, field, ld, e.z[i], p.s, G);
+        else
+          top = update_row_detected<false>(u + at, e.lb + at, field, ld, e.z[i], p.s, G);
+        rowmax[i * G + r] = top;
+      }
     }
   }
   // Each target's peak and its first maximal cell (row-major, as torch's argmax).
@@ -414,29 +598,6 @@ inline void measure_env(const Problem& p, const Env& e) {
 
 constexpr float kTinyLog = -87.33654475f;  // log(float32 tiny)
 
-// log(x) for normal x > 0: x = 2^e m with m in [sqrt(1/2), sqrt(2)), log(1 + f) = f - f^2 / 2
-// + f^3 P(f) with f = m - 1 (P fitted on that interval: within 4e-8 of log1p).
-inline float log_pos(float x) {
-  int bits = __builtin_bit_cast(int, x);
-  int e = ((bits >> 23) & 0xff) - 127;
-  float m = __builtin_bit_cast(float, (bits & 0x007fffff) | 0x3f800000);
-  if (m > 1.41421356f) {
-    m *= 0.5f;
-    e += 1;
-  }
-  const float f = m - 1.0f;
-  float p = -0.0810227021574974f;
-  p = p * f + 0.1271267831325531f;
-  p = p * f - 0.12972144782543182f;
-  p = p * f + 0.14202114939689636f;
-  p = p * f - 0.166422501206398f;
-  p = p * f + 0.20001471042633057f;
-  p = p * f - 0.2500029504299164f;
-  p = p * f + 0.333333283662796f;
-  const float f2 = f * f;
-  return (f - 0.5f * f2 + f2 * f * p) + static_cast<float>(e) * 0.693147180559945f;
-}
-
 inline float exp_or_zero(float x) {  // exp(x) for x <= 0, and 0 below log(tiny)
   const float e = exp_nonpos_from(x, kTinyLog);  // both computed: the loop stays a vector loop
   return x < kTinyLog ? 0.0f : e;
@@ -460,30 +621,9 @@ inline void floor_log(float* __restrict x, int64_t n) {
   const float tiny = std::numeric_limits<float>::min();
   int64_t c = 0;
 #if defined(__AVX2__) && defined(__FMA__)
-  const __m256 vt = _mm256_set1_ps(tiny), one = _mm256_set1_ps(1.0f);
-  const __m256 sqrt2 = _mm256_set1_ps(1.41421356f), half = _mm256_set1_ps(0.5f);
-  for (; c + 8 <= n; c += 8) {  // log_pos on 8 lanes, the same steps
-    const __m256i bits = _mm256_castps_si256(_mm256_max_ps(_mm256_loadu_ps(x + c), vt));
-    __m256 e = _mm256_cvtepi32_ps(
-        _mm256_sub_epi32(_mm256_srli_epi32(bits, 23), _mm256_set1_epi32(127)));
-    __m256 m = _mm256_castsi256_ps(_mm256_or_si256(
-        _mm256_and_si256(bits, _mm256_set1_epi32(0x007fffff)), _mm256_set1_epi32(0x3f800000)));
-    const __m256 big = _mm256_cmp_ps(m, sqrt2, _CMP_GT_OQ);
-    m = _mm256_blendv_ps(m, _mm256_mul_ps(m, half), big);
-    e = _mm256_add_ps(e, _mm256_and_ps(big, one));
-    const __m256 f = _mm256_sub_ps(m, one), f2 = _mm256_mul_ps(f, f);
-    __m256 p = _mm256_set1_ps(-0.0810227021574974f);
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.1271267831325531f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.12972144782543182f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.14202114939689636f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.166422501206398f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.20001471042633057f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(-0.2500029504299164f));
-    p = _mm256_fmadd_ps(p, f, _mm256_set1_ps(0.333333283662796f));
-    const __m256 y = _mm256_fmadd_ps(_mm256_mul_ps(f2, f), p,
-                                     _mm256_fnmadd_ps(half, f2, f));
-    _mm256_storeu_ps(x + c, _mm256_fmadd_ps(e, _mm256_set1_ps(0.693147180559945f), y));
-  }
+  const __m256 vt = _mm256_set1_ps(tiny);
+  for (; c + 8 <= n; c += 8)
+    _mm256_storeu_ps(x + c, log8_pos(_mm256_max_ps(_mm256_loadu_ps(x + c), vt)));
 #endif
   for (; c < n; ++c) x[c] = log_pos(x[c] > tiny ? x[c] : tiny);
 }
@@ -577,6 +717,422 @@ inline void predict_plane(const float* __restrict lb, float* __restrict out,
   }
   floor_log(h, C);  // log(max(v, tiny)) in place
   stream_shift(out, h, max_of(h, C), C);
+}
+
+
+// ------------------------------------------------------------------------ the detection plane
+// detection_env: q(v) = p_d(|v - p|) visible(v) at every cell centre v of one env, as
+// activeloc.world.detection_plane computes it (row = y, column = x), seen from the robot p with
+// heading h: visible(v) is |v - p| <= max_range, |wrap(atan2(v - p) - h)| <= fov / 2 and, with
+// line of sight, no disc crossed by the segment from p to v; p_d(d) = prob, or prob exp(-d /
+// decay).
+//
+// Every decision is the torch form's float32 formula (each product rounded, no fused
+// multiply-adds), but most cells are decided without it:
+//
+//   * the range: per row, the columns within reach (in double, widened by a cell), the formula
+//     on those, 0 on the others;
+//   * the field of view: along a row the bearing is monotone, so the cells within the fov, and
+//     within 2e-5 rad of it, are at most two column intervals each (from the fov's edges' cot,
+//     once per env): the formula on the difference, 0 outside the wider;
+//   * each disc: its shadow (the points the disc hides) is convex, the cone of the tangents
+//     from p beyond the tangent points' chord, together with the disc, so its cells of a row
+//     are one interval, computed in double for the disc grown and shrunk by a margin; 0 inside
+//     the shrunk one's, the formula on the rest of the grown one's, nothing elsewhere. A robot
+//     within a margin of a disc (or inside it) has the formula on every cell.
+//
+// The margins are 10 to 100 times the formula's float32 rounding, so the decisions are the
+// torch form's, except where a cell lies within rounding of an edge (there the two float
+// computations may differ by their last bits: atan2 and exp are not torch's).
+
+constexpr float kPiF = 3.14159265358979323846f;      // float32(pi), as torch casts math.pi
+constexpr float kTwoPiF = 6.28318530717958647692f;   // float32(2 pi)
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kFovMargin = 2e-5;                  // radians
+
+// Keeps v as rounded (no contraction of the product it holds into a later add).
+#if defined(__x86_64__) || defined(__i386__)
+#define ACTIVELOC_ROUNDED(v) asm("" : "+x"(v))
+#elif defined(__aarch64__)
+#define ACTIVELOC_ROUNDED(v) asm("" : "+w"(v))
+#else
+#define ACTIVELOC_ROUNDED(v) asm volatile("" : "+m"(v))
+#endif
+
+inline float mul_r(float a, float b) {
+  float p = a * b;
+  ACTIVELOC_ROUNDED(p);
+  return p;
+}
+
+struct SensingProblem {
+  const float* xs;  // cell centres along either axis (G,)
+  int64_t G, K;
+  bool has_range;
+  double range;
+  float range2;  // float32(range^2), as torch compares
+  bool has_fov;
+  double half_fov;  // float32(fov / 2), widened to double
+  float half_fov_f;
+  bool los;
+  float prob;
+  bool has_decay;
+  float decay;
+};
+
+struct SensingEnv {
+  const float* robot;  // (2,)
+  float heading;
+  const float* discs;  // (K, 3): x, y, radius (radius 0: none)
+  float* out;          // (G, G)
+};
+
+// The torch form's fov test of one cell offset (ux, uy): remainder(atan2 - h + pi, 2 pi) - pi.
+inline bool fov_seen(float ux, float uy, float heading, float half) {
+  const float t = (std::atan2(uy, ux) - heading) + kPiF;
+  float m = std::fmod(t, kTwoPiF);
+  if (m != 0.0f && m < 0.0f) m += kTwoPiF;
+  const float off = m - kPiF;
+  return (off < 0.0f ? -off : off) <= half;
+}
+
+// The torch form's line-of-sight test (world.segment_blocked) of one cell offset u against one
+// disc at offset w with squared radius r2.
+inline bool los_blocked(float ux, float uy, float uu, float wx, float wy, float r2) {
+  const float dot = mul_r(ux, wx) + mul_r(uy, wy);
+  const float cross = mul_r(ux, wy) - mul_r(uy, wx);
+  const float ex = ux - wx, ey = uy - wy;
+  const bool near = dot < uu || mul_r(ex, ex) + mul_r(ey, ey) < r2;
+  return mul_r(cross, cross) < mul_r(r2, uu) && dot > 0.0f && near;
+}
+
+// q of the cells [c0, c1] of one row (offsets ux[c] and uy from the robot) from the range
+// alone: p_d where ux^2 + uy^2 <= range^2, else 0.
+inline void fill_row(float* __restrict q, const float* __restrict ux, float uy, int64_t c0,
+                     int64_t c1, const SensingProblem& s) {
+  const float uy2 = mul_r(uy, uy);
+  int64_t c = c0;
+#if defined(__AVX2__) && defined(__FMA__)
+  const __m256 vy2 = _mm256_set1_ps(uy2), vr2 = _mm256_set1_ps(s.range2);
+  const __m256 vprob = _mm256_set1_ps(s.prob), vdecay = _mm256_set1_ps(s.decay);
+  const __m256 low = _mm256_set1_ps(kTinyLog), sign = _mm256_set1_ps(-0.0f);
+  for (; c + 8 <= c1 + 1; c += 8) {
+    const __m256 x = _mm256_loadu_ps(ux + c);
+    __m256 xx = _mm256_mul_ps(x, x);
+    ACTIVELOC_ROUNDED(xx);
+    const __m256 uu = _mm256_add_ps(xx, vy2);
+    __m256 v = vprob;
+    if (s.has_decay) {  // prob * exp(-d / decay), 0 where exp is below float32's tiny
+      const __m256 a = _mm256_div_ps(_mm256_xor_ps(_mm256_sqrt_ps(uu), sign), vdecay);
+      const __m256 ea = _mm256_and_ps(exp8_from(a, kTinyLog), _mm256_cmp_ps(a, low, _CMP_GE_OQ));
+      v = _mm256_mul_ps(vprob, ea);
+    }
+    if (s.has_range) v = _mm256_and_ps(v, _mm256_cmp_ps(uu, vr2, _CMP_LE_OQ));
+    _mm256_storeu_ps(q + c, v);
+  }
+#endif
+  for (; c <= c1; ++c) {
+    const float uu = mul_r(ux[c], ux[c]) + uy2;
+    float v = s.prob;
+    if (s.has_decay) v = s.prob * exp_or_zero(-std::sqrt(uu) / s.decay);
+    q[c] = (!s.has_range || uu <= s.range2) ? v : 0.0f;
+  }
+}
+
+// One disc's shadow for a radius rho (the disc grown or shrunk), in offsets from the robot:
+// the cone n1.u >= 0, n2.u >= 0 (the tangents), beyond the chord e.u >= k3, with the disc.
+struct Shadow {
+  double n1x, n1y, n2x, n2y, ex, ey, k3, cx, cy, rho2;
+};
+
+inline Shadow make_shadow(double wx, double wy, double d, double rho) {
+  const double ex = wx / d, ey = wy / d, sa = rho / d;
+  const double ca = std::sqrt(std::max(0.0, 1.0 - sa * sa));
+  const double t1x = ex * ca - ey * sa, t1y = ex * sa + ey * ca;  // e turned by +alpha
+  const double t2x = ex * ca + ey * sa, t2y = ey * ca - ex * sa;  // and by -alpha
+  return {t1y, -t1x, -t2y, t2x, ex, ey, (d * d - rho * rho) / d, wx, wy, rho * rho};
+}
+
+// The shadow's interval [lo, hi] of ux on the row at offset uy; false where it has none.
+inline bool shadow_row(const Shadow& s, double uy, double* lo, double* hi) {
+  double a = -std::numeric_limits<double>::infinity(), b = -a;
+  bool some = true;
+  auto clip = [&](double nx, double ny, double k) {  // nx ux >= k - ny uy
+    const double rhs = k - ny * uy;
+    if (nx > 0.0)
+      a = std::max(a, rhs / nx);
+    else if (nx < 0.0)
+      b = std::min(b, rhs / nx);
+    else if (rhs > 0.0)
+      some = false;
+  };
+  clip(s.n1x, s.n1y, 0.0);
+  clip(s.n2x, s.n2y, 0.0);
+  clip(s.ex, s.ey, s.k3);
+  some = some && a <= b;
+  const double dy = uy - s.cy, h2 = s.rho2 - dy * dy;
+  if (h2 > 0.0) {  // the disc's chord on the row: the union with the cone's part is an interval
+    const double h = std::sqrt(h2);
+    a = some ? std::min(a, s.cx - h) : s.cx - h;
+    b = some ? std::max(b, s.cx + h) : s.cx + h;
+    some = true;
+  }
+  *lo = a;
+  *hi = b;
+  return some;
+}
+
+struct SensingScratch {
+  std::vector<float> ux;
+  std::vector<int64_t> lo, hi;  // each row's columns within range (lo > hi: none)
+};
+
+inline SensingScratch& sensing_scratch(int64_t G) {
+  thread_local SensingScratch s;
+  if (s.ux.size() < static_cast<size_t>(G)) {
+    s.ux.resize(G);
+    s.lo.resize(G);
+    s.hi.resize(G);
+  }
+  return s;
+}
+
+// Column intervals of the cells whose centres' offsets x - robot lie in [a, b]: cols() gives the
+// first and last column, widened (grow > 0) or narrowed (grow < 0) by |grow| columns.
+struct Columns {
+  double x0, inv_cell, rx;
+  int64_t G;
+  void cols(double a, double b, int64_t grow, int64_t* c0, int64_t* c1) const {
+    const double lim = static_cast<double>(G) + 2.0;
+    auto clamp = [&](double v) { return v > lim ? lim : (v >= -2.0 ? v : -2.0); };  // NaN: -2
+    const double f = clamp(std::ceil((rx + a - x0) * inv_cell));
+    const double l = clamp(std::floor((rx + b - x0) * inv_cell));
+    *c0 = static_cast<int64_t>(f) - grow;
+    *c1 = static_cast<int64_t>(l) + grow;
+  }
+};
+
+// The field of view's pieces on rows above (uy > 0) and below (uy < 0) the robot: along such a
+// row ux = uy cot(theta), monotone in the bearing theta, so each piece of the arc of bearings
+// within (0, pi) or (-pi, 0) is one interval of ux, uy times the cot of its ends.
+struct FovPieces {
+  int n = 0;
+  double lo[2], hi[2];  // cot at the piece's ends, +-inf at the half plane's edges
+};
+
+inline FovPieces fov_pieces(double a, double b, bool above) {
+  // the arc [a, b] within the bearings of the half plane, (0, pi) or (-pi, 0)
+  FovPieces out;
+  const double inf = std::numeric_limits<double>::infinity();
+  const double h0 = above ? 0.0 : -kPi, h1 = above ? kPi : 0.0;
+  if (b - a >= 2.0 * kPi) {  // the whole circle: the whole row
+    out.n = 1;
+    out.lo[0] = inf;
+    out.hi[0] = -inf;
+    return out;
+  }
+  for (int k = -2; k <= 2 && out.n < 2; ++k) {
+    const double t0 = std::max(a + 2.0 * kPi * k, h0), t1 = std::min(b + 2.0 * kPi * k, h1);
+    if (t0 >= t1) continue;
+    // ux = uy cos / sin: decreasing in theta above (uy > 0), increasing below (uy < 0).
+    // cot is +inf at the half plane's first edge (0+ above, -pi+ below), -inf at its last
+    out.lo[out.n] = t0 == h0 ? inf : std::cos(t0) / std::sin(t0);
+    out.hi[out.n] = t1 == h1 ? -inf : std::cos(t1) / std::sin(t1);
+    ++out.n;
+  }
+  return out;
+}
+
+// The row's ux interval of a piece: uy * cot at its ends, in increasing order.
+inline void piece_interval(const FovPieces& p, int i, double uy, double* a, double* b) {
+  const double u = uy * p.lo[i], v = uy * p.hi[i];
+  *a = std::min(u, v);
+  *b = std::max(u, v);
+}
+
+inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
+  const int64_t G = s.G;
+  SensingScratch& w = sensing_scratch(G);
+  const float rx = e.robot[0], ry = e.robot[1];
+  const float* xs = s.xs;
+  float* ux = w.ux.data();
+  for (int64_t c = 0; c < G; ++c) ux[c] = xs[c] - rx;
+  const double cell = G > 1 ? (static_cast<double>(xs[G - 1]) - xs[0]) / (G - 1) : 1.0;
+  const Columns cols{xs[0], 1.0 / cell, rx, G};
+  const Columns rows{xs[0], 1.0 / cell, ry, G};
+  const double inf = std::numeric_limits<double>::infinity();
+  // the fov's pieces for the grown (outer) and shrunk (inner) arcs, above and below the robot
+  const bool fov = s.has_fov;
+  const double h = e.heading;
+  FovPieces outer[2], inner[2];
+  if (fov) {
+    for (int up = 0; up < 2; ++up) {
+      outer[up] = fov_pieces(h - s.half_fov - kFovMargin, h + s.half_fov + kFovMargin, up);
+      if (s.half_fov > kFovMargin)
+        inner[up] = fov_pieces(h - s.half_fov + kFovMargin, h + s.half_fov - kFovMargin, up);
+    }
+  }
+  auto fov_test = [&](float* q, float uy, int64_t c0, int64_t c1) {
+    for (int64_t c = c0; c <= c1; ++c)
+      if (q[c] != 0.0f && !fov_seen(ux[c], uy, e.heading, s.half_fov_f)) q[c] = 0.0f;
+  };
+  for (int64_t r = 0; r < G; ++r) {
+    float* q = e.out + r * G;
+    const float uy = xs[r] - ry;
+    int64_t c0 = 0, c1 = G - 1;
+    if (s.has_range) {
+      // float32 rounding moves the edge by less than 3e-7 (range + 1)^2 in ux^2 + uy^2
+      const double dy = uy, slack = 1e-6 * (s.range + 1.0) * (s.range + 1.0);
+      const double h2 = s.range * s.range - dy * dy + slack;
+      if (h2 < 0.0) {
+        c0 = 0;
+        c1 = -1;
+      } else {
+        const double half = std::sqrt(h2);
+        cols.cols(-half, half, 1, &c0, &c1);
+        c0 = std::max<int64_t>(c0, 0);
+        c1 = std::min<int64_t>(c1, G - 1);
+      }
+    }
+    if (c0 > c1) {
+      std::fill(q, q + G, 0.0f);
+      w.lo[r] = 0;
+      w.hi[r] = -1;
+      continue;
+    }
+    std::fill(q, q + c0, 0.0f);
+    std::fill(q + c1 + 1, q + G, 0.0f);
+    fill_row(q, ux, uy, c0, c1, s);
+    if (fov) {
+      if (uy == 0.0f) {
+        fov_test(q, uy, c0, c1);
+      } else {
+        const int up = uy > 0.0f ? 1 : 0;
+        const FovPieces& po = outer[up];
+        const FovPieces& pi = inner[up];
+        // the columns of the grown arc's pieces (sorted), 0 elsewhere
+        int64_t oa[2], ob[2];
+        for (int i = 0; i < po.n; ++i) {
+          double a, b;
+          piece_interval(po, i, uy, &a, &b);
+          cols.cols(a, b, 1, &oa[i], &ob[i]);
+        }
+        if (po.n == 2 && oa[1] < oa[0]) {
+          std::swap(oa[0], oa[1]);
+          std::swap(ob[0], ob[1]);
+        }
+        int64_t ia[2], ib[2];
+        for (int i = 0; i < pi.n; ++i) {
+          double a, b;
+          piece_interval(pi, i, uy, &a, &b);
+          cols.cols(a, b, -1, &ia[i], &ib[i]);
+        }
+        if (pi.n == 2 && ia[1] < ia[0]) {
+          std::swap(ia[0], ia[1]);
+          std::swap(ib[0], ib[1]);
+        }
+        int64_t c = c0;
+        for (int i = 0; i < po.n; ++i) {  // 0 between the grown pieces
+          const int64_t stop = std::min(oa[i] - 1, c1);
+          if (stop >= c) std::fill(q + c, q + stop + 1, 0.0f);
+          c = std::max(c, ob[i] + 1);
+        }
+        if (c <= c1) std::fill(q + c, q + c1 + 1, 0.0f);
+        for (int i = 0; i < po.n; ++i) {  // the formula on the grown pieces less the shrunk ones
+          int64_t from = std::max(oa[i], c0);
+          const int64_t to = std::min(ob[i], c1);
+          for (int j = 0; j < pi.n && from <= to; ++j) {
+            if (ib[j] < from || ia[j] > to || ia[j] > ib[j]) continue;
+            fov_test(q, uy, from, std::min(ia[j] - 1, to));
+            from = std::max(from, ib[j] + 1);
+          }
+          if (from <= to) fov_test(q, uy, from, to);
+        }
+      }
+    }
+    w.lo[r] = c0;
+    w.hi[r] = c1;
+  }
+  if (!s.los) return;
+  // The scale of the float32 offsets: their rounding is below 1.2e-7 of it.
+  const double x0 = xs[0], x1 = xs[G - 1], px = rx, py = ry;
+  const double scale = std::abs(px) + std::abs(py) + std::max(std::abs(x0), std::abs(x1));
+  // Out of reach: beyond the farthest cell centre, or beyond the range.
+  const double far_x = std::max(std::abs(x0 - px), std::abs(x1 - px));
+  const double far_y = std::max(std::abs(x0 - py), std::abs(x1 - py));
+  double reach = std::sqrt(far_x * far_x + far_y * far_y) * (1.0 + 1e-6) + 1e-6;
+  if (s.has_range) reach = std::min(reach, s.range * (1.0 + 1e-6) + 1e-6);
+  for (int64_t k = 0; k < s.K; ++k) {
+    const float* dk = e.discs + 3 * k;
+    const float rad = dk[2];
+    if (!(rad > 0.0f)) continue;  // padding (or nothing)
+    const float wxf = dk[0] - rx, wyf = dk[1] - ry, r2f = mul_r(rad, rad);
+    auto test = [&](float* q, float uy, int64_t a, int64_t b) {
+      const float uy2 = mul_r(uy, uy);
+      for (int64_t c = a; c <= b; ++c)
+        if (q[c] != 0.0f && los_blocked(ux[c], uy, mul_r(ux[c], ux[c]) + uy2, wxf, wyf, r2f))
+          q[c] = 0.0f;
+    };
+    const double wx = static_cast<double>(dk[0]) - rx, wy = static_cast<double>(dk[1]) - ry;
+    const double d = std::sqrt(wx * wx + wy * wy);
+    const double eps = 4e-6 * (scale + std::abs(static_cast<double>(dk[0])) +
+                               std::abs(static_cast<double>(dk[1])) + rad + 1.0);
+    const double gap = d - rad;
+    if (gap > reach + eps) continue;  // all it hides is out of reach
+    const double grow = std::min(eps, gap / 3.0);
+    if (!(grow >= eps / 20.0)) {  // the robot (nearly) on the disc: the formula everywhere
+      for (int64_t r = 0; r < G; ++r)
+        if (w.lo[r] <= w.hi[r]) test(e.out + r * G, xs[r] - ry, w.lo[r], w.hi[r]);
+      continue;
+    }
+    const Shadow out = make_shadow(wx, wy, d, rad + grow);
+    const bool has_in = rad > eps;
+    const Shadow in = has_in ? make_shadow(wx, wy, d, rad - eps) : out;
+    // The grown shadow's rows within reach: the cone's sector between distances gap and reach.
+    const double th = std::atan2(wy, wx), al = std::asin(std::min(1.0, (rad + grow) / d));
+    double ylo = inf, yhi = -inf;
+    for (const double t : {gap - grow, reach}) {
+      for (const double a : {th - al, th + al}) {
+        ylo = std::min(ylo, t * std::sin(a));
+        yhi = std::max(yhi, t * std::sin(a));
+      }
+      auto within = [&](double phi) {  // phi in [th - al, th + al] modulo 2 pi
+        const double dphi = std::remainder(phi - th, 2.0 * kPi);
+        return std::abs(dphi) <= al;
+      };
+      if (within(0.5 * kPi)) yhi = std::max(yhi, t);
+      if (within(-0.5 * kPi)) ylo = std::min(ylo, -t);
+    }
+    int64_t r0, r1;
+    rows.cols(ylo - eps, yhi + eps, 1, &r0, &r1);
+    r0 = std::max<int64_t>(r0, 0);
+    r1 = std::min<int64_t>(r1, G - 1);
+    for (int64_t r = r0; r <= r1; ++r) {
+      if (w.lo[r] > w.hi[r]) continue;
+      const float uy = xs[r] - ry;
+      double a, b;
+      if (!shadow_row(out, uy, &a, &b)) continue;
+      int64_t o0, o1;
+      cols.cols(a, b, 1, &o0, &o1);
+      o0 = std::max(o0, w.lo[r]);
+      o1 = std::min(o1, w.hi[r]);
+      if (o0 > o1) continue;
+      float* q = e.out + r * G;
+      int64_t i0 = 1, i1 = 0;
+      if (has_in && shadow_row(in, uy, &a, &b)) {
+        cols.cols(a, b, -1, &i0, &i1);
+        i0 = std::max(i0, o0);
+        i1 = std::min(i1, o1);
+      }
+      if (i0 > i1) {
+        test(q, uy, o0, o1);
+        continue;
+      }
+      std::fill(q + i0, q + i1 + 1, 0.0f);
+      test(q, uy, o0, i0 - 1);
+      test(q, uy, i1 + 1, o1);
+    }
+  }
 }
 
 }  // namespace activeloc

@@ -1,5 +1,6 @@
-// The torch op activeloc::measure: checks its tensors, then runs activeloc::measure_env (the
-// arithmetic, in belief_kernel.h) over the envs of the batch on torch's intra-op threads.
+// The torch ops activeloc::measure, activeloc::predict and activeloc::detection: each checks
+// its tensors, then runs the arithmetic of belief_kernel.h (measure_env, predict_plane,
+// detection_env) over the envs of the batch on torch's intra-op threads.
 
 #include <ATen/Parallel.h>
 #include <ATen/core/Tensor.h>
@@ -11,23 +12,31 @@
 namespace {
 
 
-void check_float(const at::Tensor& t, const char* name, std::initializer_list<int64_t> shape) {
-  TORCH_CHECK(t.device().is_cpu(), "activeloc::measure: ", name, " must be a CPU tensor, got ",
-              t.device());
-  TORCH_CHECK(t.scalar_type() == at::kFloat, "activeloc::measure: ", name,
-              " must be float32, got ", t.scalar_type());
-  TORCH_CHECK(t.is_contiguous(), "activeloc::measure: ", name, " must be contiguous");
-  TORCH_CHECK(t.sizes().equals(shape), "activeloc::measure: ", name, " must have shape ",
-              c10::IntArrayRef(shape), ", got ", t.sizes());
+void check_tensor(const at::Tensor& t, const char* op, const char* name, at::ScalarType dtype,
+                  const char* dtype_name, c10::IntArrayRef shape) {
+  TORCH_CHECK(t.device().is_cpu(), op, ": ", name, " must be a CPU tensor, got ", t.device());
+  TORCH_CHECK(t.scalar_type() == dtype, op, ": ", name, " must be ", dtype_name, ", got ",
+              t.scalar_type());
+  TORCH_CHECK(t.is_contiguous(), op, ": ", name, " must be contiguous");
+  TORCH_CHECK(t.sizes().equals(shape), op, ": ", name, " must have shape ", shape, ", got ",
+              t.sizes());
+}
+
+void check_float(const at::Tensor& t, const char* name, std::initializer_list<int64_t> shape,
+                 const char* op = "activeloc::measure") {
+  check_tensor(t, op, name, at::kFloat, "float32", c10::IntArrayRef(shape));
 }
 
 // log_belief, out: (n, m, G, G); robot: (n, 2); centres: (G,); z: (n, m); cells: (n, m, 2) int64
 // (row, col); image_mean: (n,) float32 and stats: (n, m, 6) float32 (mean x, mean y, std x,
-// std y, correlation, entropy of each target's belief), each empty when not wanted.
+// std y, correlation, entropy of each target's belief), each empty when not wanted; detected
+// (n, m) bool and detection (n, G, G) float32 (each cell's detection probability q), both or
+// neither: the update with detections and misses.
 void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Tensor& centres,
              const at::Tensor& z, double scale, int64_t field_kind, bool periodic,
              const at::Tensor& out, const at::Tensor& cells, const at::Tensor& image_mean,
-             const at::Tensor& stats) {
+             const at::Tensor& stats, const std::optional<at::Tensor>& detected,
+             const std::optional<at::Tensor>& detection) {
   TORCH_CHECK(log_belief.dim() == 4 && log_belief.size(2) == log_belief.size(3),
               "activeloc::measure: log_belief must be (n, m, G, G), got ", log_belief.sizes());
   const int64_t n = log_belief.size(0), m = log_belief.size(1), G = log_belief.size(2);
@@ -51,10 +60,23 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
   if (need_image) check_float(image_mean, "image_mean", {n});
   const bool need_stats = stats.numel() > 0;
   if (need_stats) check_float(stats, "stats", {n, m, 6});
+  TORCH_CHECK(detected.has_value() == detection.has_value(),
+              "activeloc::measure: detected and detection come together (one was given alone)");
+  const bool sensing = detected.has_value();
+  if (sensing) {
+    check_tensor(*detected, "activeloc::measure", "detected", at::kBool, "bool", {n, m});
+    check_float(*detection, "detection", {n, G, G});
+  }
   const float* lb = log_belief.const_data_ptr<float>();
   float* o = out.mutable_data_ptr<float>();
   TORCH_CHECK(o + n * m * G * G <= lb || lb + n * m * G * G <= o,
               "activeloc::measure: out must not overlap log_belief");
+  const bool* dp = sensing ? detected->const_data_ptr<bool>() : nullptr;
+  const float* qp = sensing ? detection->const_data_ptr<float>() : nullptr;
+  if (sensing) {
+    TORCH_CHECK(o + n * m * G * G <= qp || qp + n * G * G <= o,
+                "activeloc::measure: out must not overlap detection");
+  }
   const float* rb = robot.const_data_ptr<float>();
   const float* xs = centres.const_data_ptr<float>();
   const float* zp = z.const_data_ptr<float>();
@@ -67,7 +89,9 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
     for (int64_t b = b0; b < b1; ++b)
       activeloc::measure_env(problem, {lb + b * m * C, rb + 2 * b, zp + b * m, o + b * m * C,
                                        cp + 2 * b * m, need_image ? ip + b : nullptr,
-                                       need_stats ? sp + 6 * b * m : nullptr});
+                                       need_stats ? sp + 6 * b * m : nullptr,
+                                       sensing ? dp + b * m : nullptr,
+                                       sensing ? qp + b * C : nullptr});
     activeloc::stream_fence();
   });
 }
@@ -97,17 +121,75 @@ void predict(const at::Tensor& log_belief, const at::Tensor& kernel, const at::T
   });
 }
 
+// robot: (n, 2); heading: (n,); discs: (n, K, 3) (x, y, radius; radius 0: none), K may be 0;
+// centres: (G,); out: (n, G, G), each cell's detection probability. max_range > 0, fov in
+// (0, 2 pi] and decay > 0 where given, prob in [0, 1].
+void detection(const at::Tensor& robot, const at::Tensor& heading, const at::Tensor& discs,
+               const at::Tensor& centres, std::optional<double> max_range,
+               std::optional<double> fov, bool line_of_sight, double prob,
+               std::optional<double> decay, const at::Tensor& out) {
+  constexpr const char* op = "activeloc::detection";
+  TORCH_CHECK(robot.dim() == 2, op, ": robot must be (n, 2), got ", robot.sizes());
+  TORCH_CHECK(discs.dim() == 3, op, ": discs must be (n, K, 3), got ", discs.sizes());
+  TORCH_CHECK(centres.dim() == 1 && centres.size(0) >= 1, op,
+              ": centres must be (G,) with G >= 1, got ", centres.sizes());
+  const int64_t n = robot.size(0), K = discs.size(1), G = centres.size(0);
+  check_float(robot, "robot", {n, 2}, op);
+  check_float(heading, "heading", {n}, op);
+  check_float(discs, "discs", {n, K, 3}, op);
+  check_float(centres, "centres", {G}, op);
+  check_float(out, "out", {n, G, G}, op);
+  TORCH_CHECK(!max_range || (std::isfinite(*max_range) && *max_range > 0), op,
+              ": max_range must be finite and > 0, got ", *max_range);
+  TORCH_CHECK(!fov || (*fov > 0 && *fov <= 2 * activeloc::kPi), op,
+              ": fov must be in (0, 2 pi], got ", *fov);
+  TORCH_CHECK(prob >= 0 && prob <= 1, op, ": prob must be in [0, 1], got ", prob);
+  TORCH_CHECK(!decay || (std::isfinite(*decay) && *decay > 0), op,
+              ": decay must be finite and > 0, got ", *decay);
+  float* o = out.mutable_data_ptr<float>();
+  for (const at::Tensor* t : {&robot, &heading, &discs, &centres}) {
+    const float* p = t->const_data_ptr<float>();
+    TORCH_CHECK(t->numel() == 0 || o + n * G * G <= p || p + t->numel() <= o, op,
+                ": out must not overlap the inputs");
+  }
+  activeloc::SensingProblem s{};
+  s.xs = centres.const_data_ptr<float>();
+  s.G = G;
+  s.K = K;
+  s.has_range = max_range.has_value();
+  s.range = s.has_range ? *max_range : 0.0;
+  s.range2 = static_cast<float>(s.range * s.range);
+  s.has_fov = fov.has_value() && *fov < 2 * activeloc::kPi;  // as torch: a full circle sees all
+  s.half_fov_f = static_cast<float>(s.has_fov ? 0.5 * *fov : 0.0);
+  s.half_fov = s.half_fov_f;
+  s.los = line_of_sight && K > 0;
+  s.prob = static_cast<float>(prob);
+  s.has_decay = decay.has_value();
+  s.decay = static_cast<float>(s.has_decay ? *decay : 1.0);
+  const float* rb = robot.const_data_ptr<float>();
+  const float* hp = heading.const_data_ptr<float>();
+  const float* dp = discs.const_data_ptr<float>();
+  at::parallel_for(0, n, 1, [&](int64_t b0, int64_t b1) {
+    for (int64_t b = b0; b < b1; ++b)
+      activeloc::detection_env(s, {rb + 2 * b, hp[b], dp + 3 * K * b, o + b * G * G});
+  });
+}
+
 }  // namespace
 
 TORCH_LIBRARY(activeloc, lib) {
   lib.def(
       "measure(Tensor log_belief, Tensor robot, Tensor centres, Tensor z, float scale, "
       "int field_kind, bool periodic, Tensor(a!) out, Tensor(b!) cells, Tensor(c!) image_mean, "
-      "Tensor(d!) stats) -> ()");
+      "Tensor(d!) stats, Tensor? detected=None, Tensor? detection=None) -> ()");
   lib.def("predict(Tensor log_belief, Tensor kernel, Tensor(a!) out) -> ()");
+  lib.def(
+      "detection(Tensor robot, Tensor heading, Tensor discs, Tensor centres, float? max_range, "
+      "float? fov, bool line_of_sight, float prob, float? decay, Tensor(a!) out) -> ()");
 }
 
 TORCH_LIBRARY_IMPL(activeloc, CPU, lib) {
   lib.impl("measure", &measure);
   lib.impl("predict", &predict);
+  lib.impl("detection", &detection);
 }
