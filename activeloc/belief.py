@@ -21,6 +21,7 @@ from typing import NamedTuple
 import torch
 import torch.nn.functional as F
 
+from activeloc.buffers import BufferPool
 from activeloc.sensors import SensorModel
 
 __all__ = [
@@ -403,12 +404,14 @@ def sensing_measurement_step(
     return _batch_shaped(new, est, img, log_belief.shape, batch)
 
 
-def _sense_chunk(config: KernelConfig, lb, robot, z, detected, q, need_image_mean):
-    """One chunk of :func:`sensing_measurement_step`: (n, m, G, G) and its per-env planes."""
+def _sense_chunk(config: KernelConfig, lb, robot, z, detected, q, need_image_mean, fused=False):
+    """One chunk of :func:`sensing_measurement_step`: (n, m, G, G) and its per-env planes
+    (``fused``: on the sensor's fused field, the C++ kernel's)."""
     from activeloc.world import sensing_log_factors
 
     log_det, log_miss = sensing_log_factors(q)  # (n, G, G) each
-    r = config.sensor.squared_residual(config.field(robot).unsqueeze(-3), z[..., None, None])
+    field = config.field(robot, fused=fused).unsqueeze(-3)
+    r = config.sensor.squared_residual(field, z[..., None, None])
     detect = r.mul_(-0.5 / config.noise_std**2).add_(log_det.unsqueeze(-3))
     u = lb + torch.where(detected[..., None, None], detect, log_miss.unsqueeze(-3))
     row, col, peak = _argmax_cells(u)
@@ -425,11 +428,64 @@ BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
 
 def make_detection(sensing, grid_size: int, area_size: float, kernel: str = "torch"):
     """Every cell's detection probability ``q(v)``: ``fn(robot (*B, 2), heading (*B,),
-    discs (*B, K, 3)) -> (*B, G, G)`` (:func:`activeloc.world.detection_plane`)."""
+    discs (*B, K, 3)) -> (*B, G, G)`` (:func:`activeloc.world.detection_plane`), for the
+    :class:`~activeloc.world.SensingParams` ``sensing``.
+
+    ``kernel`` as in :func:`make_measurement_step`: ``"cpp"`` is the C++ op of
+    :mod:`activeloc.belief_cpu` (raises :class:`~activeloc.belief_cpu.BuildError` if it cannot
+    be built), ``"auto"`` the same where it builds (else the torch form), on CPU tensors; other
+    tensors, and the other kernels, get the torch form. The C++ op decides a cell's visibility
+    as the torch form does except within float rounding of an edge of the range, the field of
+    view or a disc's shadow, where either answer is right; ``fn.kernel`` names the kernel.
+    """
     from activeloc.world import detection_plane
 
+    if kernel not in BELIEF_KERNELS:
+        raise ValueError(f"belief_kernel must be one of {list(BELIEF_KERNELS)}, got {kernel!r}")
+    if kernel in ("cpp", "auto"):
+        from activeloc import belief_cpu
+
+        if kernel == "cpp":
+            belief_cpu.load()
+        if kernel == "cpp" or belief_cpu.available():
+            return _named(_CppDetection(sensing, grid_size, area_size), "cpp")
     fn = functools.partial(detection_plane, sensing, grid_size=grid_size, area_size=area_size)
     return _named(fn, "torch")
+
+
+class _CppDetection:
+    """:func:`make_detection`'s C++ form (a class, so that an env holding it pickles).
+
+    Its planes come from a small :class:`~activeloc.buffers.BufferPool` (a fresh plane of the
+    batch's size would fault in every page at every step); the pool is not pickled."""
+
+    def __init__(self, sensing, grid_size: int, area_size: float):
+        self.sensing, self.grid_size, self.area_size = sensing, grid_size, area_size
+        self.centers = cell_centers(grid_size, area_size)
+        self._pool = BufferPool(size=2)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k != "_pool"}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._pool = BufferPool(size=2)
+
+    def __call__(self, robot, heading, discs):
+        from activeloc import belief_cpu
+        from activeloc.world import detection_plane
+
+        G = self.grid_size
+        if robot.device.type != "cpu":
+            return detection_plane(self.sensing, robot, heading, discs, G, self.area_size)
+        batch = robot.shape[:-1]
+        n, f32 = math.prod(batch), torch.float32
+        r = robot.reshape(n, 2).to(f32).contiguous()
+        h = heading.reshape(n).to(f32).contiguous()
+        d = discs.reshape(n, *discs.shape[-2:]).to(f32).contiguous()
+        out = self._pool.get((n, G, G))
+        belief_cpu.detection(self.sensing, r, h, d, self.centers, out)
+        return out.view(*batch, G, G)
 
 
 def make_measurement_step(config: KernelConfig, kernel: str = "torch"):
@@ -741,14 +797,11 @@ def _run_cpu_kernel(
 
     The field comes from the kernel (the bearing's polynomial atan2 of
     :meth:`~activeloc.sensors.SensorModel.fused_field`), so the results are the compiled step's:
-    within rounding of the eager step's.
+    within rounding of the eager step's. ``sensing``: None, or (detected (*B, m), detection
+    probabilities (*B, G, G)) for :func:`sensing_measurement_step`'s update, in the same pass.
     """
     from activeloc import belief_cpu
 
-    if sensing is not None:  # PROVISIONAL: the C++ op does not take detections yet
-        return _WithStats(None, config)(
-            log_belief, robot, z, need_image_mean, out, stats_out, sensing=sensing
-        )
     kinds = _kernel_kinds(config.sensor)
     if kinds is None:
         raise ValueError(f"the CPU kernel has no field and residual for {config.sensor!r}")
@@ -771,8 +824,25 @@ def _run_cpu_kernel(
                 f"{tuple(stats_out.shape)}"
             )
         stats = stats_out.view(n, m, 6)
+    detected = detection = None
+    if sensing is not None:
+        G = lb.shape[-1]
+        detected = sensing[0].expand(*batch, m).reshape(n, m).to(torch.bool).contiguous()
+        detection = sensing[1].expand(*batch, G, G).reshape(n, G, G)
+        detection = detection.to(torch.float32).contiguous()
     belief_cpu.measure(
-        lb, robots, config.centers, zs, new, cells, img, config.noise_std, *kinds, stats=stats
+        lb,
+        robots,
+        config.centers,
+        zs,
+        new,
+        cells,
+        img,
+        config.noise_std,
+        *kinds,
+        stats=stats,
+        detected=detected,
+        detection=detection,
     )
     if config.estimator == "argmax":
         est = _cell_centres(cells[..., 0], cells[..., 1], config.area_size / lb.shape[-1], lb.dtype)
