@@ -149,17 +149,24 @@ class EnvParams:
         object.__setattr__(self, "obstacle_radius", (float(radius[0]), float(radius[1])))
         for name in ("max_range", "detection_decay"):
             v = getattr(self, name)
-            bad = not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+            bad = (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not math.isfinite(v)
+                or v <= 0
+            )
             if v is not None and bad:
                 fail(name, "None (off) or a finite number > 0")
         if self.fov is not None and (
-            not isinstance(self.fov, (int, float)) or not 0 < self.fov <= 2 * math.pi
+            isinstance(self.fov, bool)
+            or not isinstance(self.fov, (int, float))
+            or not 0 < self.fov <= 2 * math.pi
         ):
             fail("fov", "None (all around) or a number in (0, 2 pi]")
         if not isinstance(self.line_of_sight, bool):
             fail("line_of_sight", "True or False")
         p_d = self.detection_prob
-        if not isinstance(p_d, (int, float)) or not 0 <= p_d <= 1:
+        if isinstance(p_d, bool) or not isinstance(p_d, (int, float)) or not 0 <= p_d <= 1:
             fail("detection_prob", "a number in [0, 1]")
 
     @property
@@ -472,6 +479,11 @@ class ActiveLocalizationEnv(EnvBase):
                 return x
             x = torch.where(bad.unsqueeze(-1), draw(), x)
         p = self.params
+        if what == "robot's start" and p.start_init == "center":
+            raise ValueError(
+                "start_init='center' puts the robot inside an obstacle (a disc covers the area's "
+                "centre); use start_init='ring' or 'uniform', or move the obstacle"
+            )
         raise ValueError(
             f"no free space found for the {what} in {_FREE_SPACE_TRIES} draws: the obstacles "
             f"(num_obstacles={p.num_obstacles}, obstacle_radius={p.obstacle_radius}, or the "

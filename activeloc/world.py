@@ -221,8 +221,9 @@ def move_robot_blocked(
 
     The robot moves along the heading until the step's end or the first disc boundary it meets,
     whichever comes first, stopping a margin of 1e-4 short of the boundary (so it stays in free
-    space); then the walls' clamp applies as without obstacles. Should the clamp slide it into a
-    disc that overlaps the wall, the robot does not move at all this step.
+    space); then the walls' clamp applies as without obstacles. Should the clamp slide it into or
+    across a disc that overlaps the wall (the straight path to the clamped end crossing it), the
+    robot does not move at all this step.
     """
     d = torch.stack((torch.cos(heading), torch.sin(heading)), -1)  # (*B, 2)
     if discs.shape[-2] == 0:
@@ -237,9 +238,13 @@ def move_robot_blocked(
     t = torch.where(hit, (t_hit - 1e-4).clamp_min(0.0), step_size).amin(-1, keepdim=True)
     p = robot + t * d
     if area_size is not None:
-        p = p.clamp(0.0, area_size)
-        bad = inside_any(p.unsqueeze(-2), discs).squeeze(-1)
-        p = torch.where(bad.unsqueeze(-1), robot, p)
+        q = p.clamp(0.0, area_size)
+        # The clamp slides the end along a wall: where the straight path to the slid end then
+        # crosses a disc (one that overlaps the wall), the robot does not move.
+        slid = (q != p).any(-1)
+        crosses = segment_blocked(robot, q.unsqueeze(-2), discs).squeeze(-1)
+        bad = inside_any(q.unsqueeze(-2), discs).squeeze(-1) | (slid & crosses)
+        p = torch.where(bad.unsqueeze(-1), robot, q)
     return p
 
 

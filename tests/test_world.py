@@ -376,11 +376,6 @@ def test_rollout_invariants(kw):
         assert 0.35 < rate < 0.65  # p_d = 0.5 of 8 x 30 x 2 draws (nothing else hides them)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="move_robot_blocked: the wall clamp can slide the robot through a disc that overlaps "
-    "the wall (the end point is outside it, so the move is made)",
-)
 def test_the_wall_clamp_never_slides_the_robot_through_a_disc():
     robot = torch.tensor([[19.9, 10.0]])
     heading = torch.tensor([math.atan2(1.0, 0.6)])  # up and into the right wall
@@ -618,3 +613,17 @@ def test_occupancy_and_discs_from_occupancy_by_hand():
     want = torch.zeros(5, 5, dtype=torch.bool)
     want[2, 1:4] = want[1:4, 2] = True  # centre and its four neighbours (1 < 1.2 < sqrt 2)
     assert torch.equal(occ, want)
+
+
+@pytest.mark.parametrize("name", ["detection_prob", "max_range", "fov", "detection_decay"])
+def test_a_bool_is_not_a_number_here(name):
+    with pytest.raises(ValueError, match=name):
+        ActiveLocalizationEnv(2, grid_size=16, **{name: True})
+
+
+def test_a_centre_start_inside_an_obstacle_says_so():
+    env = ActiveLocalizationEnv(
+        2, grid_size=16, start_init="center", obstacles=torch.tensor([[10.0, 10.0, 1.0]])
+    )
+    with pytest.raises(ValueError, match="start_init='center'"):
+        env.reset()
