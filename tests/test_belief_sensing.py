@@ -228,6 +228,12 @@ def test_cpp_detection_plane_on_larger_grids_and_many_discs(cpp_kernel):
         differ = (got > 0) != (want > 0)
         assert not (differ & ~_near_an_edge(sensing, robot, heading, discs, G)).any()
         assert differ.sum() <= max(2, differ.numel() // 10_000)
+        old = torch.get_num_threads()
+        torch.set_num_threads(2)  # the envs split over threads: the same planes
+        try:
+            assert torch.equal(B.make_detection(sensing, G, L, "cpp")(robot, heading, discs), got)
+        finally:
+            torch.set_num_threads(old)
     # no discs at all, and only padding
     for discs in (torch.zeros(6, 0, 3), torch.zeros(6, 3, 3)):
         got = B.make_detection(sensing, 32, L, "cpp")(robot, heading, discs)

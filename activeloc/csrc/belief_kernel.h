@@ -841,34 +841,48 @@ inline void fill_row(float* __restrict q, const float* __restrict ux, float uy, 
 
 // One disc's shadow for a radius rho (the disc grown or shrunk), in offsets from the robot:
 // the cone n1.u >= 0, n2.u >= 0 (the tangents), beyond the chord e.u >= k3, with the disc.
+// Each half plane n.u >= k bounds a row's ux by (k - ny uy) / nx, kept as c - s uy (no
+// division per row): from below where nx > 0, from above where nx < 0, and where nx = 0 it
+// holds on the whole row or on none of it (k - ny uy <= 0 or not).
 struct Shadow {
-  double n1x, n1y, n2x, n2y, ex, ey, k3, cx, cy, rho2;
+  struct Side {
+    int kind;  // 1: ux >= c - s uy, -1: ux <= c - s uy, 0: the row holds iff k - ny uy <= 0
+    double c, s, k, ny;
+  } side[3];
+  double cx, cy, rho2;
 };
+
+inline Shadow::Side make_side(double nx, double ny, double k) {
+  if (nx > 0.0) return {1, k / nx, ny / nx, k, ny};
+  if (nx < 0.0) return {-1, k / nx, ny / nx, k, ny};
+  return {0, 0.0, 0.0, k, ny};
+}
 
 inline Shadow make_shadow(double wx, double wy, double d, double rho) {
   const double ex = wx / d, ey = wy / d, sa = rho / d;
   const double ca = std::sqrt(std::max(0.0, 1.0 - sa * sa));
   const double t1x = ex * ca - ey * sa, t1y = ex * sa + ey * ca;  // e turned by +alpha
   const double t2x = ex * ca + ey * sa, t2y = ey * ca - ex * sa;  // and by -alpha
-  return {t1y, -t1x, -t2y, t2x, ex, ey, (d * d - rho * rho) / d, wx, wy, rho * rho};
+  return {{make_side(t1y, -t1x, 0.0), make_side(-t2y, t2x, 0.0),
+           make_side(ex, ey, (d * d - rho * rho) / d)},
+          wx,
+          wy,
+          rho * rho};
 }
 
 // The shadow's interval [lo, hi] of ux on the row at offset uy; false where it has none.
 inline bool shadow_row(const Shadow& s, double uy, double* lo, double* hi) {
   double a = -std::numeric_limits<double>::infinity(), b = -a;
   bool some = true;
-  auto clip = [&](double nx, double ny, double k) {  // nx ux >= k - ny uy
-    const double rhs = k - ny * uy;
-    if (nx > 0.0)
-      a = std::max(a, rhs / nx);
-    else if (nx < 0.0)
-      b = std::min(b, rhs / nx);
-    else if (rhs > 0.0)
+  for (const Shadow::Side& h : s.side) {
+    const double bound = h.c - h.s * uy;
+    if (h.kind > 0)
+      a = std::max(a, bound);
+    else if (h.kind < 0)
+      b = std::min(b, bound);
+    else if (h.k - h.ny * uy > 0.0)
       some = false;
-  };
-  clip(s.n1x, s.n1y, 0.0);
-  clip(s.n2x, s.n2y, 0.0);
-  clip(s.ex, s.ey, s.k3);
+  }
   some = some && a <= b;
   const double dy = uy - s.cy, h2 = s.rho2 - dy * dy;
   if (h2 > 0.0) {  // the disc's chord on the row: the union with the cone's part is an interval
@@ -883,8 +897,8 @@ inline bool shadow_row(const Shadow& s, double uy, double* lo, double* hi) {
 }
 
 struct SensingScratch {
-  std::vector<float> ux;
-  std::vector<int64_t> lo, hi;  // each row's columns within range (lo > hi: none)
+  std::vector<float> ux, plane;  // the plane is made here (in L2), then streamed out
+  std::vector<int64_t> lo, hi;   // each row's columns within range (lo > hi: none)
 };
 
 inline SensingScratch& sensing_scratch(int64_t G) {
@@ -894,21 +908,29 @@ inline SensingScratch& sensing_scratch(int64_t G) {
     s.lo.resize(G);
     s.hi.resize(G);
   }
+  if (s.plane.size() < static_cast<size_t>(G * G)) s.plane.resize(G * G);
   return s;
 }
 
-// Column intervals of the cells whose centres' offsets x - robot lie in [a, b]: cols() gives the
-// first and last column, widened (grow > 0) or narrowed (grow < 0) by |grow| columns.
+// The columns of the cells whose centres' offsets x - robot lie in [a, b]: first and last
+// (first > last: none), guessed from the cell size, then settled on the centres themselves.
 struct Columns {
-  double x0, inv_cell, rx;
+  const float* xs;
+  double inv_cell, rx;
   int64_t G;
-  void cols(double a, double b, int64_t grow, int64_t* c0, int64_t* c1) const {
-    const double lim = static_cast<double>(G) + 2.0;
-    auto clamp = [&](double v) { return v > lim ? lim : (v >= -2.0 ? v : -2.0); };  // NaN: -2
-    const double f = clamp(std::ceil((rx + a - x0) * inv_cell));
-    const double l = clamp(std::floor((rx + b - x0) * inv_cell));
-    *c0 = static_cast<int64_t>(f) - grow;
-    *c1 = static_cast<int64_t>(l) + grow;
+  void cols(double a, double b, int64_t* c0, int64_t* c1) const {
+    const double lim = static_cast<double>(G);
+    auto clamp = [&](double v, double lo) { return v > lim ? lim : (v >= lo ? v : lo); };
+    int64_t f = static_cast<int64_t>(clamp(std::ceil((rx + a - xs[0]) * inv_cell), 0.0));
+    int64_t l = static_cast<int64_t>(clamp(std::floor((rx + b - xs[0]) * inv_cell), -1.0));
+    f = std::min(f, G);
+    l = std::min(l, G - 1);
+    while (f > 0 && xs[f - 1] - rx >= a) --f;
+    while (f < G && xs[f] - rx < a) ++f;
+    while (l < G - 1 && xs[l + 1] - rx <= b) ++l;
+    while (l >= 0 && xs[l] - rx > b) --l;
+    *c0 = f;
+    *c1 = l;
   }
 };
 
@@ -950,17 +972,20 @@ inline void piece_interval(const FovPieces& p, int i, double uy, double* a, doub
   *b = std::max(u, v);
 }
 
+inline void hide_shadows(const SensingProblem& s, const SensingEnv& e, SensingScratch& w,
+                         const Columns& cols, const Columns& rows);
+
 inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
   const int64_t G = s.G;
   SensingScratch& w = sensing_scratch(G);
   const float rx = e.robot[0], ry = e.robot[1];
   const float* xs = s.xs;
   float* ux = w.ux.data();
+  float* plane = w.plane.data();
   for (int64_t c = 0; c < G; ++c) ux[c] = xs[c] - rx;
   const double cell = G > 1 ? (static_cast<double>(xs[G - 1]) - xs[0]) / (G - 1) : 1.0;
-  const Columns cols{xs[0], 1.0 / cell, rx, G};
-  const Columns rows{xs[0], 1.0 / cell, ry, G};
-  const double inf = std::numeric_limits<double>::infinity();
+  const Columns cols{xs, 1.0 / cell, rx, G};
+  const Columns rows{xs, 1.0 / cell, ry, G};
   // the fov's pieces for the grown (outer) and shrunk (inner) arcs, above and below the robot
   const bool fov = s.has_fov;
   const double h = e.heading;
@@ -977,7 +1002,7 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
       if (q[c] != 0.0f && !fov_seen(ux[c], uy, e.heading, s.half_fov_f)) q[c] = 0.0f;
   };
   for (int64_t r = 0; r < G; ++r) {
-    float* q = e.out + r * G;
+    float* q = plane + r * G;
     const float uy = xs[r] - ry;
     int64_t c0 = 0, c1 = G - 1;
     if (s.has_range) {
@@ -989,9 +1014,7 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
         c1 = -1;
       } else {
         const double half = std::sqrt(h2);
-        cols.cols(-half, half, 1, &c0, &c1);
-        c0 = std::max<int64_t>(c0, 0);
-        c1 = std::min<int64_t>(c1, G - 1);
+        cols.cols(-half, half, &c0, &c1);
       }
     }
     if (c0 > c1) {
@@ -1015,7 +1038,7 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
         for (int i = 0; i < po.n; ++i) {
           double a, b;
           piece_interval(po, i, uy, &a, &b);
-          cols.cols(a, b, 1, &oa[i], &ob[i]);
+          cols.cols(a, b, &oa[i], &ob[i]);
         }
         if (po.n == 2 && oa[1] < oa[0]) {
           std::swap(oa[0], oa[1]);
@@ -1025,7 +1048,7 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
         for (int i = 0; i < pi.n; ++i) {
           double a, b;
           piece_interval(pi, i, uy, &a, &b);
-          cols.cols(a, b, -1, &ia[i], &ib[i]);
+          cols.cols(a, b, &ia[i], &ib[i]);
         }
         if (pi.n == 2 && ia[1] < ia[0]) {
           std::swap(ia[0], ia[1]);
@@ -1053,7 +1076,19 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
     w.lo[r] = c0;
     w.hi[r] = c1;
   }
-  if (!s.los) return;
+  if (s.los) hide_shadows(s, e, w, cols, rows);
+  stream_shift(e.out, plane, 0.0f, G * G);  // x - 0 is x: a copy that fetches no lines of out
+}
+
+// Each disc's shadow zeroed in the plane (see detection_env).
+inline void hide_shadows(const SensingProblem& s, const SensingEnv& e, SensingScratch& w,
+                         const Columns& cols, const Columns& rows) {
+  const int64_t G = s.G;
+  const float rx = e.robot[0], ry = e.robot[1];
+  const float* xs = s.xs;
+  const float* ux = w.ux.data();
+  float* plane = w.plane.data();
+  const double inf = std::numeric_limits<double>::infinity();
   // The scale of the float32 offsets: their rounding is below 1.2e-7 of it.
   const double x0 = xs[0], x1 = xs[G - 1], px = rx, py = ry;
   const double scale = std::abs(px) + std::abs(py) + std::max(std::abs(x0), std::abs(x1));
@@ -1082,45 +1117,42 @@ inline void detection_env(const SensingProblem& s, const SensingEnv& e) {
     const double grow = std::min(eps, gap / 3.0);
     if (!(grow >= eps / 20.0)) {  // the robot (nearly) on the disc: the formula everywhere
       for (int64_t r = 0; r < G; ++r)
-        if (w.lo[r] <= w.hi[r]) test(e.out + r * G, xs[r] - ry, w.lo[r], w.hi[r]);
+        if (w.lo[r] <= w.hi[r]) test(plane + r * G, xs[r] - ry, w.lo[r], w.hi[r]);
       continue;
     }
     const Shadow out = make_shadow(wx, wy, d, rad + grow);
     const bool has_in = rad > eps;
     const Shadow in = has_in ? make_shadow(wx, wy, d, rad - eps) : out;
-    // The grown shadow's rows within reach: the cone's sector between distances gap and reach.
-    const double th = std::atan2(wy, wx), al = std::asin(std::min(1.0, (rad + grow) / d));
+    // The grown shadow's rows within reach: the cone's sector between distances gap and reach,
+    // its y from the sines of the edges' bearings (th +- alpha, e = (cos th, sin th)) and,
+    // where the cone holds the direction straight up or down, +-the distance.
+    const double ex = wx / d, ey = wy / d, sa = std::min(1.0, (rad + grow) / d);
+    const double ca = std::sqrt(std::max(0.0, 1.0 - sa * sa));
+    const double s_hi = ey * ca + ex * sa, s_lo = ey * ca - ex * sa;
     double ylo = inf, yhi = -inf;
     for (const double t : {gap - grow, reach}) {
-      for (const double a : {th - al, th + al}) {
-        ylo = std::min(ylo, t * std::sin(a));
-        yhi = std::max(yhi, t * std::sin(a));
-      }
-      auto within = [&](double phi) {  // phi in [th - al, th + al] modulo 2 pi
-        const double dphi = std::remainder(phi - th, 2.0 * kPi);
-        return std::abs(dphi) <= al;
-      };
-      if (within(0.5 * kPi)) yhi = std::max(yhi, t);
-      if (within(-0.5 * kPi)) ylo = std::min(ylo, -t);
+      ylo = std::min({ylo, t * s_hi, t * s_lo});
+      yhi = std::max({yhi, t * s_hi, t * s_lo});
+      if (ey >= ca) yhi = std::max(yhi, t);
+      if (-ey >= ca) ylo = std::min(ylo, -t);
     }
     int64_t r0, r1;
-    rows.cols(ylo - eps, yhi + eps, 1, &r0, &r1);
-    r0 = std::max<int64_t>(r0, 0);
-    r1 = std::min<int64_t>(r1, G - 1);
+    rows.cols(ylo - eps, yhi + eps, &r0, &r1);
     for (int64_t r = r0; r <= r1; ++r) {
       if (w.lo[r] > w.hi[r]) continue;
       const float uy = xs[r] - ry;
       double a, b;
       if (!shadow_row(out, uy, &a, &b)) continue;
+      if (b < xs[w.lo[r]] - px || a > xs[w.hi[r]] - px) continue;  // misses the row's window
       int64_t o0, o1;
-      cols.cols(a, b, 1, &o0, &o1);
+      cols.cols(a, b, &o0, &o1);
       o0 = std::max(o0, w.lo[r]);
       o1 = std::min(o1, w.hi[r]);
       if (o0 > o1) continue;
-      float* q = e.out + r * G;
+      float* q = plane + r * G;
       int64_t i0 = 1, i1 = 0;
       if (has_in && shadow_row(in, uy, &a, &b)) {
-        cols.cols(a, b, -1, &i0, &i1);
+        cols.cols(a, b, &i0, &i1);
         i0 = std::max(i0, o0);
         i1 = std::min(i1, o1);
       }

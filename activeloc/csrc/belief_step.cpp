@@ -172,6 +172,7 @@ void detection(const at::Tensor& robot, const at::Tensor& heading, const at::Ten
   at::parallel_for(0, n, 1, [&](int64_t b0, int64_t b1) {
     for (int64_t b = b0; b < b1; ++b)
       activeloc::detection_env(s, {rb + 2 * b, hp[b], dp + 3 * K * b, o + b * G * G});
+    activeloc::stream_fence();
   });
 }
 
