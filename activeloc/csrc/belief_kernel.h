@@ -727,14 +727,14 @@ inline void predict_plane(const float* __restrict lb, float* __restrict out,
 // line of sight, no disc crossed by the segment from p to v; p_d(d) = prob, or prob exp(-d /
 // decay).
 //
-// Every decision is the torch form's float32 formula (each product rounded, no fused
-// multiply-adds), but most cells are decided without it:
+// A cell decided by a formula is decided by the torch form's float32 formula (each product
+// rounded, no fused multiply-adds), but most cells are decided from intervals instead:
 //
-//   * the range: per row, the columns within reach (in double, widened by a cell), the formula
-//     on those, 0 on the others;
-//   * the field of view: along a row the bearing is monotone, so the cells within the fov, and
-//     within 2e-5 rad of it, are at most two column intervals each (from the fov's edges' cot,
-//     once per env): the formula on the difference, 0 outside the wider;
+//   * the range: per row, the columns within reach (in double, with a margin), the formula on
+//     those (vectorized), 0 on the others;
+//   * the field of view: along a row the bearing is monotone, so the cells within the fov
+//     narrowed and widened by 2e-5 rad are at most two column intervals each (from the cot of
+//     the edges' bearings, once per env): the formula on the difference, 0 outside the wider;
 //   * each disc: its shadow (the points the disc hides) is convex, the cone of the tangents
 //     from p beyond the tangent points' chord, together with the disc, so its cells of a row
 //     are one interval, computed in double for the disc grown and shrunk by a margin; 0 inside
@@ -743,7 +743,8 @@ inline void predict_plane(const float* __restrict lb, float* __restrict out,
 //
 // The margins are 10 to 100 times the formula's float32 rounding, so the decisions are the
 // torch form's, except where a cell lies within rounding of an edge (there the two float
-// computations may differ by their last bits: atan2 and exp are not torch's).
+// computations may differ by their last bits: atan2 and exp are not torch's). The plane is
+// made in a per-thread scratch (L2) and streamed out.
 
 constexpr float kPiF = 3.14159265358979323846f;      // float32(pi), as torch casts math.pi
 constexpr float kTwoPiF = 6.28318530717958647692f;   // float32(2 pi)
