@@ -314,7 +314,10 @@ class ActiveLocalizationEnv(EnvBase):
         self.sensing = W.SensingParams(
             p.max_range, p.fov, p.line_of_sight, p.detection_prob, p.detection_decay
         )
-        self._detection_fn = B.make_detection(self.sensing, p.grid_size, p.area_size, belief_kernel)
+        # The measurement step's kernel, resolved for this device: "cpp" only on the CPU.
+        self._detection_fn = B.make_detection(
+            self.sensing, p.grid_size, p.area_size, self._measure_fn.kernel
+        )
         self._make_specs()
         self.rng = torch.Generator(device=self.device)
         self.set_seed(seed)

@@ -98,7 +98,47 @@ def inside_any(points: torch.Tensor, discs: torch.Tensor) -> torch.Tensor:
 
 
 def occupancy(discs: torch.Tensor, grid_size: int, area_size: float) -> torch.Tensor:
-    """The obstacle cells, those whose centre lies inside a disc: (*B, K, 3) -> (*B, G, G)."""
+    """The obstacle cells, those whose centre lies inside a disc: (*B, K, 3) -> (*B, G, G).
+
+    A cell (r, c) is inside disc k when ``(x_c - x_k)^2 + (y_r - y_k)^2 < r_k^2``. Each disc
+    covers one interval of columns per row: its ends are found from the square root and then
+    settled by that very comparison on the cells next to them, and the intervals are painted
+    with a difference array (O(K G) work per env instead of O(K G^2)).
+    """
+    G = grid_size
+    cell = area_size / G
+    c = (torch.arange(G, device=discs.device, dtype=discs.dtype) + 0.5) * cell
+    lead = discs.shape[:-2]
+    if discs.shape[-2] == 0:
+        return torch.zeros((*lead, G, G), dtype=torch.bool, device=discs.device)
+    d = discs.reshape(-1, discs.shape[-2], 3)  # (N, K, 3)
+    n, k = d.shape[:2]
+    x, y, r2 = d[..., 0, None], d[..., 1, None], d[..., 2, None].square()  # (N, K, 1)
+    dy2 = (c - y).square()  # (N, K, G): each row's offset
+    half = (r2 - dy2).clamp_min(0.0).sqrt()
+
+    def inside(col):  # the exact test at integer columns col (N, K, G), clamped to the grid
+        cc = c[col.clamp(0, G - 1)]
+        return ((cc - x).square() + dy2 < r2) & (col >= 0) & (col < G)
+
+    lo = torch.ceil((x - half) / cell - 0.5).long()
+    hi = torch.floor((x + half) / cell - 0.5).long()
+    # settle each end on the exact comparison (the square root's rounding moves it <= 1 cell)
+    lo = torch.where(inside(lo - 1), lo - 1, torch.where(inside(lo), lo, lo + 1))
+    hi = torch.where(inside(hi + 1), hi + 1, torch.where(inside(hi), hi, hi - 1))
+    lo, hi = lo.clamp(0, G), (hi + 1).clamp(0, G)
+    empty = lo >= hi
+    lo, hi = torch.where(empty, G, lo), torch.where(empty, G, hi)
+    marks = torch.zeros((n, G, G + 1), dtype=torch.int32, device=discs.device)
+    ones = torch.ones((n, k, G), dtype=torch.int32, device=discs.device)
+    marks.scatter_add_(2, lo.transpose(1, 2), ones.transpose(1, 2))  # (N, G, K) indices
+    marks.scatter_add_(2, hi.transpose(1, 2), -ones.transpose(1, 2))
+    out = marks[..., :G].cumsum(-1) > 0
+    return out.reshape(*lead, G, G)
+
+
+def _occupancy_reference(discs: torch.Tensor, grid_size: int, area_size: float) -> torch.Tensor:
+    """:func:`occupancy` cell by cell (O(K G^2)): the definition, for the tests."""
     c = (torch.arange(grid_size, device=discs.device, dtype=discs.dtype) + 0.5) * (
         area_size / grid_size
     )

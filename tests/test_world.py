@@ -627,3 +627,17 @@ def test_a_centre_start_inside_an_obstacle_says_so():
     )
     with pytest.raises(ValueError, match="start_init='center'"):
         env.reset()
+
+
+@pytest.mark.parametrize("G", [1, 7, 24, 64])
+def test_occupancy_intervals_equal_the_cell_by_cell_definition(G):
+    g = torch.Generator().manual_seed(G)
+    for trial in range(12):
+        d = W.sample_discs((3,), 16, (0.05, 3.0), L, g, None)
+        if trial % 3 == 0:  # centres off the area, a zero radius
+            d[:, :2, :2] = torch.tensor([[-1.0, 10.0], [21.0, 5.0]])
+            d[:, 2, 2] = 0.0
+        if trial % 2 == 0:  # centres and radii on cell centres and edges: exact ties
+            d = (d * 2 * G / L).round() * L / (2 * G)
+        assert torch.equal(W.occupancy(d, G, L), W._occupancy_reference(d, G, L))
+    assert not W.occupancy(torch.zeros(2, 0, 3), G, L).any()
