@@ -208,7 +208,10 @@ class Ours:
         )
         self.device, self.B, self.steps = device, B, steps
         self.gen = torch.Generator(device=device).manual_seed(seed)
+        start = time.perf_counter()
         self.td = self.env.reset()
+        _sync(device)
+        self.reset_s = time.perf_counter() - start  # one reset of the batch (not in the rates)
         self.t = 0
         start = time.perf_counter()
         self._advance(1)
@@ -312,6 +315,10 @@ def run_config(args, device, sensor, m, B, rewards, refs):
             variants[(impl, reward)] = Ours(
                 device, sensor, m, B, args.grid, reward, impl, args.steps, extra=args.env
             )
+        if args.env:  # the same env without the --env options, in the same interleaved run
+            variants[("empty", reward)] = Ours(
+                device, sensor, m, B, args.grid, reward, "auto", args.steps
+            )
     rates = {key: [] for key in variants}
     for _ in range(args.repeats):
         for key, v in variants.items():
@@ -329,7 +336,11 @@ def run_config(args, device, sensor, m, B, rewards, refs):
                 B=1 if ref else B,
                 G=args.grid,
                 reward=reward,
-                impl=_impl_label(impl, v.env.belief_kernel) if isinstance(v, Ours) else impl,
+                impl=(
+                    _impl_label(impl, v.env.belief_kernel)
+                    if isinstance(v, Ours) and impl != "empty"
+                    else impl
+                ),
                 variant=impl,
                 rate=rate,
                 x_authors=rate / med[("authors", "-")],
@@ -337,6 +348,7 @@ def run_config(args, device, sensor, m, B, rewards, refs):
                 x_floor=None if ref else rate / med[("floor", "-")],
                 x_copy=None if ref else rate / med[("copy", "-")],
                 first=v.first_call,
+                reset=getattr(v, "reset_s", None),
                 spread=(max(rates[(impl, reward)]) - min(rates[(impl, reward)])) / rate,
             )
         )
@@ -403,6 +415,29 @@ def _env_option(text: str) -> tuple:
     except (ValueError, SyntaxError):
         pass  # a plain string, e.g. target_motion=brownian
     return key, value
+
+
+def print_env_ratios(rows: list[dict], extra: dict):
+    """With ``--env``: each ``auto`` row's rate over the same case's ``empty`` row (the env
+    without the options, measured interleaved in the same run), and one reset of each."""
+    for r in rows:
+        if r["variant"] != "auto":
+            continue
+        same = [
+            e
+            for e in rows
+            if e["variant"] == "empty"
+            and all(e[k] == r[k] for k in ("device", "sensor", "m", "B", "G", "reward"))
+        ]
+        if not same:
+            continue
+        e = same[0]
+        print(
+            f"env {_env_text(extra)} ({r['device']}, {r['sensor']}, m = {r['m']}, B = {r['B']}, "
+            f"G = {r['G']}, {r['reward']} reward, {r['impl']}): {r['rate']:,.0f} env-steps/s, "
+            f"{r['rate'] / e['rate']:.2f}x the empty world's {e['rate']:,.0f} in this run; "
+            f"one reset of the batch {r['reset']:.3f} s against {e['reset']:.3f} s"
+        )
 
 
 def print_headline(rows: list[dict], loads: tuple[float, float], extra: dict | None = None):
@@ -669,6 +704,8 @@ def main(argv=None) -> int:
         end_load = _load()
         _print_load("end", end_load)
         print_headline(rows, (start_load, end_load), args.env)
+        if args.env:
+            print_env_ratios(rows, args.env)
     finally:
         torch.set_num_threads(threads_before)
     return 0

@@ -175,11 +175,16 @@ def test_env_options_reach_every_row_and_hold_back_the_headline(bench, monkeypat
     monkeypatch.setattr(bench, "ActiveLocalizationEnv", recording)
     env = ["--env", "belief_statistics=True", "target_motion=brownian", "predict=True"]
     lines = _run(bench, monkeypatch, capsys, 0.0, "--threads", "1", "--impl", "auto", *env)
-    assert made and all(
+    with_options = [k for k in made if "predict" in k]
+    empty = [k for k in made if "predict" not in k]  # the same case without the options
+    assert with_options and all(
         (k["belief_statistics"], k["target_motion"], k["predict"]) == (True, "brownian", True)
-        for k in made
+        for k in with_options
     )
+    assert len(empty) == len(with_options) and all(k["belief_kernel"] == "auto" for k in empty)
     assert "env belief_statistics=True target_motion='brownian' predict=True" in lines[0]
+    ratios = [line for line in lines if "x the empty world's" in line]
+    assert len(ratios) == len(with_options) and all("one reset of the batch" in r for r in ratios)
     assert any(line.startswith("headline") and "not reported for an env" in line for line in lines)
     with pytest.raises(SystemExit):
         bench.parse_args(["--env", "no_value"])
