@@ -2,7 +2,7 @@
 # Learned row of the dense-forest table (bearing, m = 2): the belief-image actor with the obstacle
 # map channel and the multimodal vector (range finder, detection flags) beside it, DAgger on
 # Greedy-Local in a dense forest (24 discs) with max_range 8 and line of sight, 64 x 64 grid.
-#   bash benchmarks/learned_rows.sh distill distill_forest_bearing_m2 0 checkpoint,random,fisher-estimate,greedy-local
+#   OUT=docs/data/forest bash benchmarks/learned_rows.sh distill distill_forest_bearing_m2 0
 env:
   sensor: bearing
   num_targets: 2
