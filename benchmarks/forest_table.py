@@ -1,7 +1,8 @@
 """The obstacle-world table of the results page, from evaluation JSONs (nothing is run here).
 
 The planners, one file per forest density (``none``, ``sparse``, ``dense``), on the same 100
-episodes of every cell (64 x 64 grids, max_range 8, line of sight)::
+episodes of every cell (64 x 64 grids, max_range 8, line of sight), plus any other file of
+planner results (e.g. one ``--policy lookahead --json``)::
 
     python -m activeloc.evaluate --compare random,fisher-estimate,greedy-local \\
         --sensor bearing,range --num-targets 2,4 --grid-size 64 --episodes 100 --seed 0 \\
@@ -25,6 +26,7 @@ import sys
 from pathlib import Path
 
 DENSITIES = {0: "none", 8: "sparse", 24: "dense"}
+PLANNERS = ("random", "fisher-estimate", "greedy-local", "lookahead")
 
 
 def cell(config: dict) -> tuple:
@@ -40,7 +42,8 @@ def load(data: Path) -> dict:
             print(f"skipped (empty): {path}", file=sys.stderr)
             continue
         learned = re.fullmatch(r"(.+)_s(\d+)", path.stem)
-        for res in json.loads(text):
+        results = json.loads(text)
+        for res in results if isinstance(results, list) else [results]:
             name = res["config"]["policy"]
             if name in ("checkpoint", "td3"):
                 if learned is None:
@@ -60,7 +63,9 @@ def table(cells: dict) -> str:
     for key in sorted(cells):
         rows = cells[key]
         ref = rows.get("greedy-local")
-        for name, res in rows.items():
+        order = [p for p in PLANNERS if p in rows] + sorted(n for n in rows if n not in PLANNERS)
+        for name in order:
+            res = rows[name]
             ratio = (
                 f"{res['final_error_mean'] / ref['final_error_mean']:.2f}x"
                 if ref is not None and ref["final_error_mean"] > 0

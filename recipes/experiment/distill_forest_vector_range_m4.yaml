@@ -2,7 +2,7 @@
 # The dense-forest cell (range, m = 4) with the multimodal actor instead of the image one: the
 # vector (position, measurements, estimates, belief statistics, detections, steps since each
 # detection, 8 range-finder readings, time) into an MLP, DAgger on Greedy-Local, 64 x 64 grid,
-# 48k frames (60 iterations).
+# 24k frames (30 iterations: Greedy-Local's labels at m = 4 cost twice those at m = 2).
 #   OUT=docs/data/forest bash benchmarks/learned_rows.sh distill distill_forest_vector_range_m4 0
 env:
   sensor: range
@@ -15,4 +15,4 @@ model:
 dagger:
   expert: greedy-local
 collector:
-  total_frames: 48_000
+  total_frames: 24_000

@@ -7,7 +7,7 @@ run() { OUT=docs/data/forest bash benchmarks/learned_rows.sh "$@"; }
 # (the first two trained with the torch belief step, before the C++ one served worlds)
 run distill distill_forest_bearing_m2 0 -- env.belief_kernel=torch         # image actor, 16k frames
 run distill distill_forest_vector_bearing_m2 0 -- env.belief_kernel=torch  # multimodal, 48k frames
-run td3_multimodal td3_forest_bearing_m2 0            # TD3 from the one above
 run distill distill_forest_vector_range_m2 0
 run distill distill_forest_vector_bearing_m4 0
 run distill distill_forest_vector_range_m4 0
+run distill distill_forest_lookahead_bearing_m2 0          # DAgger from Lookahead, 32k frames

@@ -1,0 +1,18 @@
+# @package _global_
+# The dense-forest cell (bearing, m = 2): the multimodal actor (position, measurements,
+# estimates, belief statistics, detections, steps since each detection, 8 range-finder readings,
+# time) distilled by DAgger from Lookahead, the non-myopic planner, 64 x 64 grid, 32k frames
+# (40 iterations).
+#   OUT=docs/data/forest bash benchmarks/learned_rows.sh distill distill_forest_lookahead_bearing_m2 0
+env:
+  sensor: bearing
+  num_targets: 2
+  grid_size: 64
+  target_motion: static
+  extra: {num_obstacles: 24, max_range: 8.0, line_of_sight: true}
+model:
+  activation: tanh
+dagger:
+  expert: lookahead
+collector:
+  total_frames: 32_000
