@@ -238,6 +238,13 @@ class ActiveLocalizationEnv(EnvBase):
     made in the C++ kernel's pass over the belief (a pass of their own with the other kernels);
     the observation transforms with ``belief_stats`` read them instead of recomputing them.
 
+    In a world (:attr:`world`: obstacles, ``num_obstacles`` / ``obstacles=`` /
+    ``occupancy_grid=``, or a sensing limit, ``max_range`` / ``fov`` / ``line_of_sight`` /
+    ``detection_prob`` / ``detection_decay``; :mod:`activeloc.world`) the state also carries
+    ``obstacles`` (*B, K, 3) discs, ``occupancy`` (*B, G, G) bool obstacle cells,
+    ``robot_heading`` (*B, 1), ``detected`` (*B, m) bool and ``steps_since_detection`` (*B, m);
+    ``measurement`` is 0 for a target not detected, whose miss the filter fuses instead.
+
     Example::
 
         env = ActiveLocalizationEnv(num_targets=2, sensor="range", grid_size=64, batch_size=(8,))
