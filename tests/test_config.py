@@ -36,7 +36,7 @@ def test_model_spec_defaults_are_the_model_groups_values(obs):
 
 
 def test_every_model_spec_field_is_a_config_field_or_an_env_fact():
-    env_facts = {"area_size", "sensor", "num_targets", "max_steps"}
+    env_facts = {"area_size", "sensor", "num_targets", "max_steps", "world_obs", "max_range"}
     in_groups = set(group("multimodal")) | set(group("image"))
     assert {f.name for f in fields(ModelSpec)} == in_groups | env_facts
 

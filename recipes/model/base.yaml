@@ -9,3 +9,4 @@ heading_scale: 2.0  # k of the tanh heading (and of the TanhNormal actors of SAC
 belief_stats: true  # + per target the belief's mean, std (x, y), correlation and entropy; the
                     # actor then runs for this num_targets only
 time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
+num_rays: 8  # in a world (obstacles or limited sensing): range-finder directions in the vector
