@@ -11,3 +11,7 @@ run distill distill_forest_vector_range_m2 0
 run distill distill_forest_vector_bearing_m4 0
 run distill distill_forest_vector_range_m4 0
 run distill distill_forest_lookahead_bearing_m2 0          # DAgger from Lookahead, 32k frames
+run distill distill_forest_vector_none_bearing_m2 0
+run distill distill_forest_vector_none_range_m2 0
+run distill distill_forest_vector_sparse_bearing_m2 0
+run distill distill_forest_vector_sparse_range_m2 0
