@@ -15,3 +15,7 @@ run distill distill_forest_vector_none_bearing_m2 0
 run distill distill_forest_vector_none_range_m2 0
 run distill distill_forest_vector_sparse_bearing_m2 0
 run distill distill_forest_vector_sparse_range_m2 0
+run distill distill_forest_vector_none_bearing_m4 0
+run distill distill_forest_vector_none_range_m4 0
+run distill distill_forest_vector_sparse_bearing_m4 0
+run distill distill_forest_vector_sparse_range_m4 0
