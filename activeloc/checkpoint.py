@@ -178,7 +178,7 @@ class DeployedActor(TensorDictModuleBase):
 
 
 def _check_env(spec: ModelSpec, env, path) -> None:
-    from activeloc.planners.base import env_params
+    from activeloc.planners.base import env_is_world, env_params
 
     p = env_params(env)
     where = f"checkpoint {str(path)!r}"
@@ -207,8 +207,7 @@ def _check_env(spec: ModelSpec, env, path) -> None:
             f"{where} was trained with sensor={spec.sensor!r}; running it with {p.sensor!r}",
             stacklevel=3,
         )
-    world = p.num_obstacles > 0 or p.limited_sensing or getattr(env, "world", False)
-    if spec.world_obs != world:
+    if spec.world_obs != env_is_world(env):
         trained = "a world (obstacles or limited sensing)" if spec.world_obs else "the empty world"
         raise CheckpointError(
             f"{where} was trained in {trained}; its observation has no counterpart in this env"

@@ -170,15 +170,22 @@ class EnvParams:
             fail("detection_prob", "a number in [0, 1]")
 
     @property
+    def sensing(self) -> W.SensingParams:
+        """The sensing fields as an :class:`activeloc.world.SensingParams`."""
+        return W.SensingParams(
+            self.max_range, self.fov, self.line_of_sight, self.detection_prob, self.detection_decay
+        )
+
+    @property
     def limited_sensing(self) -> bool:
         """Whether a target can go unseen (range, field of view, line of sight or p_d < 1)."""
-        return (
-            self.max_range is not None
-            or self.fov is not None
-            or self.line_of_sight
-            or self.detection_prob < 1
-            or self.detection_decay is not None
-        )
+        return self.sensing.limited
+
+    @property
+    def world(self) -> bool:
+        """Whether these fields make a world (a random forest or limited sensing); an env with
+        fixed ``obstacles=`` / ``occupancy_grid=`` is one too (``ActiveLocalizationEnv.world``)."""
+        return self.num_obstacles > 0 or self.limited_sensing
 
     @property
     def sigma(self) -> float:
@@ -289,7 +296,7 @@ class ActiveLocalizationEnv(EnvBase):
         self._check_memory()
         p = self.params
         self._fixed_discs = self._given_discs(obstacles, occupancy_grid)
-        self.world = p.num_obstacles > 0 or self._fixed_discs is not None or p.limited_sensing
+        self.world = p.world or self._fixed_discs is not None
         if self._fixed_discs is not None:
             self.num_discs = self._fixed_discs.shape[-2]
         else:
@@ -318,9 +325,7 @@ class ActiveLocalizationEnv(EnvBase):
         # (One more where the C++ prediction writes into one: its output is the update's input.)
         self._predict_into_pool = self._predict_fn is not None and self._predict_fn.kernel == "cpp"
         self._belief_pool = BufferPool(size=4 if self._predict_into_pool else 3)
-        self.sensing = W.SensingParams(
-            p.max_range, p.fov, p.line_of_sight, p.detection_prob, p.detection_decay
-        )
+        self.sensing = p.sensing
         # The measurement step's kernel, resolved for this device: "cpp" only on the CPU.
         self._detection_fn = B.make_detection(
             self.sensing, p.grid_size, p.area_size, self._measure_fn.kernel

@@ -63,6 +63,17 @@ class SensingParams:
     detection_prob: float = 1.0
     detection_decay: float | None = None
 
+    @property
+    def limited(self) -> bool:
+        """Whether a target can go unseen (range, field of view, line of sight or p_d < 1)."""
+        return (
+            self.max_range is not None
+            or self.fov is not None
+            or self.line_of_sight
+            or self.detection_prob < 1
+            or self.detection_decay is not None
+        )
+
     def probability(self, robot, points, heading, discs) -> torch.Tensor:
         """``p_d(|v - p|) visible(v)`` of points (*B, n, 2) seen from robot (*B, 2) -> (*B, n)."""
         seen = visible(robot, points, heading, discs, self.max_range, self.fov, self.line_of_sight)

@@ -71,7 +71,7 @@ def env_is_world(env) -> bool:
             env = env.params
         else:
             return False
-    return env.num_obstacles > 0 or env.limited_sensing
+    return env.world
 
 
 def candidate_headings(num_headings: int, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -113,13 +113,7 @@ class PlannerSettings:
     @property
     def limited_sensing(self) -> bool:
         """Whether a target can go unseen (see :attr:`activeloc.env.EnvParams.limited_sensing`)."""
-        return (
-            self.max_range is not None
-            or self.fov is not None
-            or self.line_of_sight
-            or self.detection_prob < 1
-            or self.detection_decay is not None
-        )
+        return self.sensing.limited
 
     @classmethod
     def from_env(cls, env) -> PlannerSettings:

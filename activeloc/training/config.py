@@ -257,6 +257,6 @@ def make_model_spec(cfg: DictConfig) -> ModelSpec:
         sensor=p.sensor,
         num_targets=p.num_targets,
         max_steps=p.max_steps,
-        world_obs=p.num_obstacles > 0 or p.limited_sensing,
+        world_obs=p.world,
         max_range=p.max_range,
     )
