@@ -8,6 +8,7 @@ import matplotlib
 import pytest
 import torch
 import torch.nn.functional as F
+from record_transforms_empty_world import OUT_KEYS, frames, make
 from tensordict import TensorDict
 from torchrl.data import Bounded, Unbounded
 from torchrl.envs import ParallelEnv, SerialEnv
@@ -279,7 +280,6 @@ def test_drop_log_belief_keeps_everything_else():
 RECORDED = Path(__file__).parent / "data" / "transforms_empty_world.pt"
 FOREST = dict(num_obstacles=6, obstacle_radius=(0.5, 1.5))
 SENSING = dict(num_obstacles=4, max_range=7.0, fov=2.5, line_of_sight=True, detection_prob=0.7)
-OUT_KEYS = ("observation", "belief_image", "time_left", "belief_stats")
 
 
 def _thin_wall(G=16):
@@ -310,29 +310,14 @@ def test_empty_world_observations_are_the_recorded_ones(name):
     """Without a world every observation (and its spec) is what it was before worlds existed:
     offline on the recorded raw keys, and from a fresh env with the same seed and actions."""
     case = torch.load(RECORDED)[name]
-    kw = dict(case["kwargs"])
-    env = make_env(
-        num_targets=2,
-        grid_size=12,
-        max_steps=6,
-        batch_size=(2,),
-        seed=5,
-        belief_kernel="torch",
-        **kw,
-    )
+    env = make(dict(case["kwargs"]))
     assert not env.base_env.world
     want = TensorDict.from_dict(case["td"], batch_size=[2, 5])
     outs = [k for k in OUT_KEYS if k in want.keys()]
     offline = env.transform(want.exclude(*outs).clone())
     for k in outs:
         assert torch.equal(offline[k], want[k]), k
-    actions = torch.linspace(-3.0, 3.0, 4 * 2).reshape(2, 4, 1)
-    td = env.reset()
-    frames = [td.clone()]
-    for t in range(4):
-        td = env.step(td.clone().set("action", actions[:, t]))["next"]
-        frames.append(td.clone())
-    online = torch.stack([f.select(*outs) for f in frames], 1)
+    online = frames(env).select(*outs)
     for k in outs:
         assert torch.equal(online[k], want[k]), k
     for k, s in case["spec"].items():
