@@ -390,37 +390,20 @@ def sensing_measurement_step(
     (both floored at :data:`activeloc.world.SENSING_FLOOR`; ``z`` of a missed target is
     ignored). Returns what :func:`measurement_step` returns.
     """
-    lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
-    n, m, G = lb.shape[0], lb.shape[1], lb.shape[-1]
+    batch, (m, G) = log_belief.shape[:-3], log_belief.shape[-3:-1]
+    n = math.prod(batch)
     det = detected.expand(*batch, m).reshape(n, m)
     q = detection.expand(*batch, G, G).reshape(n, G, G)
-    new, est, img = _chunk_outputs(lb, need_image_mean, out)
-    for s in _chunks(n, m * G * G, lb.device):
-        new[s], est[s], img_s = _sense_chunk(
-            config, lb[s], robots[s], zs[s], det[s], q[s], need_image_mean
-        )
-        if img is not None:
-            img[s] = img_s
-    return _batch_shaped(new, est, img, log_belief.shape, batch)
+    return _run_chunks(
+        _sense_chunk, None, config, log_belief, robot, z, need_image_mean, out, extra=(det, q)
+    )
 
 
 def _sense_chunk(config: KernelConfig, lb, robot, z, detected, q, need_image_mean, fused=False):
     """One chunk of :func:`sensing_measurement_step`: (n, m, G, G) and its per-env planes
     (``fused``: on the sensor's fused field, the C++ kernel's)."""
-    from activeloc.world import sensing_log_factors
-
-    log_det, log_miss = sensing_log_factors(q)  # (n, G, G) each
-    field = config.field(robot, fused=fused).unsqueeze(-3)
-    r = config.sensor.squared_residual(field, z[..., None, None])
-    detect = r.mul_(-0.5 / config.noise_std**2).add_(log_det.unsqueeze(-3))
-    u = lb + torch.where(detected[..., None, None], detect, log_miss.unsqueeze(-3))
-    row, col, peak = _argmax_cells(u)
-    u.sub_(peak[..., None, None])
-    if config.estimator == "argmax":
-        est = _cell_centres(row, col, config.area_size / lb.shape[-1], lb.dtype)
-    else:
-        est = estimate(u, config.area_size, config.estimator)
-    return u, est, (_image_mean(u) if need_image_mean else None)
+    field = config.field(robot, fused=fused)
+    return _measure_field(config, lb, field, z, need_image_mean, sensing=(detected, q))
 
 
 BELIEF_KERNELS = ("auto", "cpp", "torch", "compile")
@@ -654,9 +637,22 @@ def _cell_centres(row: torch.Tensor, col: torch.Tensor, cell: float, dtype) -> t
     return torch.stack((col, row), -1).to(dtype).add_(0.5).mul_(cell)
 
 
-def _update(lb, field, z, sensor: SensorModel, noise_std: float):
-    """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors."""
+def _update(lb, field, z, sensor: SensorModel, noise_std: float, sensing=None):
+    """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors.
+
+    ``sensing``: None, or (detected (n, m), detection probability q (n, G, G)) for
+    :func:`sensing_measurement_step`'s update: ``+ log q + log f`` where detected, else
+    ``+ log(1 - q)`` (both floored)."""
     r = sensor.squared_residual(field.unsqueeze(-3), z[..., None, None])  # (n, m, G, G)
+    if sensing is not None:
+        from activeloc.world import sensing_log_factors
+
+        detected, q = sensing
+        log_det, log_miss = sensing_log_factors(q)  # (n, G, G) each
+        detect = r.mul_(-0.5 / noise_std**2).add_(log_det.unsqueeze(-3))
+        u = lb + torch.where(detected[..., None, None], detect, log_miss.unsqueeze(-3))
+        row, col, peak = _argmax_cells(u)
+        return u.sub_(peak[..., None, None]), row, col
     same = (r.dtype, r.shape) == (lb.dtype, lb.shape)  # then in place: one temporary fewer
     u = torch.add(lb, r, alpha=-0.5 / noise_std**2, out=r if same else None)
     row, col, peak = _argmax_cells(u)  # subtracting the max moves no cell past the maximum
@@ -676,9 +672,10 @@ def _measure_chunk(config: KernelConfig, lb, robot, z, need_image_mean):
     return _measure_field(config, lb, config.field(robot), z, need_image_mean)
 
 
-def _measure_field(config: KernelConfig, lb, field, z, need_image_mean):
-    """Update, estimate and image mean of a flat batch from its precomputed ``field``."""
-    new, row, col = _update(lb, field, z, config.sensor, config.noise_std)
+def _measure_field(config: KernelConfig, lb, field, z, need_image_mean, sensing=None):
+    """Update, estimate and image mean of a flat batch from its precomputed ``field``
+    (``sensing``: as :func:`_update`'s)."""
+    new, row, col = _update(lb, field, z, config.sensor, config.noise_std, sensing)
     if config.estimator == "argmax":
         est = _cell_centres(row, col, config.area_size / lb.shape[-1], lb.dtype)
     else:
@@ -710,17 +707,23 @@ def _batch_shaped(new, est, img, shape, batch):
     )
 
 
-def _run_chunks(chunk_fn, chunk_cells, config, log_belief, robot, z, need_image_mean, out=None):
-    """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled)
-    applied to chunks of at most ``chunk_cells`` cells (None: the device's default)."""
+def _run_chunks(
+    chunk_fn, chunk_cells, config, log_belief, robot, z, need_image_mean, out=None, extra=()
+):
+    """:func:`measurement_step` with ``chunk_fn`` (:func:`_measure_chunk`, eager or compiled,
+    or :func:`_sense_chunk`) applied to chunks of at most ``chunk_cells`` cells (None: the
+    device's default); ``extra``: more flat per-env tensors (N, ...) it takes, sliced alike."""
     lb, robots, zs, batch = _flat_inputs(log_belief, robot, z)
     chunks = _chunks(lb.shape[0], math.prod(lb.shape[1:]), lb.device, chunk_cells)
     if len(chunks) == 1 and out is None:
-        new, est, img = chunk_fn(config, lb, robots, zs, need_image_mean)
+        new, est, img = chunk_fn(config, lb, robots, zs, *extra, need_image_mean)
     else:  # each chunk's result is copied out at once, so its blocks are reused by the next
         new, est, img = _chunk_outputs(lb, need_image_mean, out)
         for s in chunks:
-            new[s], est[s], img_s = chunk_fn(config, lb[s], robots[s], zs[s], need_image_mean)
+            parts = [e[s] for e in extra]
+            new[s], est[s], img_s = chunk_fn(
+                config, lb[s], robots[s], zs[s], *parts, need_image_mean
+            )
             if img is not None:
                 img[s] = img_s
     return _batch_shaped(new, est, img, log_belief.shape, batch)
