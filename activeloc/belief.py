@@ -115,24 +115,27 @@ def filter_update(
     zs = z.expand(*batch, m).reshape(n, m)
     chunks = _chunks(n, m * G * G, lb.device)
     if len(chunks) == 1:
-        return _update(lb, fields, zs, sensor, noise_std)[0].view(log_belief.shape)
+        return _update(lb, fields, zs, sensor, noise_std, centroid=False)[0].view(log_belief.shape)
     out = torch.empty(lb.shape, dtype=lb.dtype, device=lb.device)
     for s in chunks:
-        out[s] = _update(lb[s], fields[s], zs[s], sensor, noise_std)[0]
+        out[s] = _update(lb[s], fields[s], zs[s], sensor, noise_std, centroid=False)[0]
     return out.view(log_belief.shape)
 
 
 def estimate(log_belief: torch.Tensor, area_size: float, method: str = "argmax") -> torch.Tensor:
     """Point estimate of every target -> (*B, m, 2) as (x, y).
 
-    ``argmax``: centre of the most likely cell, first one in row-major order on ties (the paper).
+    ``argmax``: centre of the most likely cell (the paper); where several cells share the
+    maximum, the centroid of their centres (:func:`_argmax_cells`), the posterior mean of a
+    belief that is flat on them, so a belief that no measurement has touched (a target never
+    detected) is estimated at the middle of the region not yet ruled out, not at its first cell.
     ``mean``: posterior mean of the histogram. ``corner``: the authors' code, lower-left corner of
     the most likely cells, averaged over ties.
     """
     G = log_belief.shape[-1]
     cell = area_size / G
     if method == "argmax":
-        row, col, _ = _argmax_cells(log_belief)
+        row, col, _ = _argmax_cells(log_belief, centroid=True)
         return _cell_centres(row, col, cell, log_belief.dtype)
     coords = torch.arange(G, device=log_belief.device, dtype=log_belief.dtype)
     if method == "mean":
@@ -620,25 +623,57 @@ def _flat(x: torch.Tensor, event_dims: int):
     return x.reshape(-1, *x.shape[x.dim() - event_dims :]), batch
 
 
-def _argmax_cells(x: torch.Tensor):
+def _argmax_cells(x: torch.Tensor, centroid: bool = False):
     """Row, column and value of each plane's first maximal cell (row-major): (..., G, G) -> (...).
 
     Same answer as ``x.flatten(-2).argmax(-1)`` (NaN counts as the maximum in both), from one
     vectorized pass for the row maxima plus work on a single row per plane (torch's full-plane
     argmax is an unvectorized pass).
+
+    ``centroid``: where several cells share a plane's maximum, its row and column are instead
+    the mean row and column of those cells (float; the C++ kernel's ``centroid``). Uniqueness is
+    read off the row maxima and the first maximal row, so a plane with a unique maximum costs
+    O(G) more; only the others are scanned whole.
     """
     row_max = x.amax(-1)  # (..., G)
     peak, row = row_max.max(-1)  # first row holding the maximum
     line = x.gather(-2, row[..., None, None].expand(*row.shape, 1, x.shape[-1]))  # (..., 1, G)
-    return row, line.squeeze(-2).argmax(-1), peak
+    col = line.squeeze(-2).argmax(-1)
+    if not centroid:
+        return row, col, peak
+    top = peak[..., None]
+    shared = ((row_max == top).sum(-1) > 1) | ((line.squeeze(-2) == top).sum(-1) > 1)
+    dtype = x.dtype if x.is_floating_point() else torch.float32
+    if torch.compiler.is_compiling():  # no data-dependent shapes: every plane's mean
+        mean_row, mean_col = _mean_peak_cells(x, peak)
+        row = torch.where(shared, mean_row.to(dtype), row.to(dtype))
+        return row, torch.where(shared, mean_col.to(dtype), col.to(dtype)), peak
+    if not bool(shared.any()):
+        return row, col, peak
+    G = x.shape[-1]
+    where = shared.reshape(-1).nonzero().squeeze(-1)
+    mean_row, mean_col = _mean_peak_cells(x.reshape(-1, G, G)[where], peak.reshape(-1)[where])
+    row, col = row.to(dtype).reshape(-1).clone(), col.to(dtype).reshape(-1).clone()
+    row[where], col[where] = mean_row.to(dtype), mean_col.to(dtype)
+    return row.view(peak.shape), col.view(peak.shape), peak
+
+
+def _mean_peak_cells(x: torch.Tensor, peak: torch.Tensor):
+    """Mean row and column (float64) of the cells of each plane of ``x`` equal to ``peak``."""
+    G = x.shape[-1]
+    mask = (x == peak[..., None, None]).to(torch.float64)
+    count = mask.sum((-2, -1))
+    idx = torch.arange(G, device=x.device, dtype=torch.float64)
+    return (mask.sum(-1) * idx).sum(-1) / count, (mask.sum(-2) * idx).sum(-1) / count
 
 
 def _cell_centres(row: torch.Tensor, col: torch.Tensor, cell: float, dtype) -> torch.Tensor:
     return torch.stack((col, row), -1).to(dtype).add_(0.5).mul_(cell)
 
 
-def _update(lb, field, z, sensor: SensorModel, noise_std: float, sensing=None):
-    """One chunk's ``normalize(lb + log f)`` and its argmax cells: (n, m, G, G) -> 3 tensors.
+def _update(lb, field, z, sensor: SensorModel, noise_std: float, sensing=None, centroid=True):
+    """One chunk's ``normalize(lb + log f)`` and its estimate cells (:func:`_argmax_cells`, with
+    the centroid of tied maxima unless ``centroid`` is False): (n, m, G, G) -> 3 tensors.
 
     ``sensing``: None, or (detected (n, m), detection probability q (n, G, G)) for
     :func:`sensing_measurement_step`'s update: ``+ log q + log f`` where detected, else
@@ -651,11 +686,12 @@ def _update(lb, field, z, sensor: SensorModel, noise_std: float, sensing=None):
         log_det, log_miss = sensing_log_factors(q)  # (n, G, G) each
         detect = r.mul_(-0.5 / noise_std**2).add_(log_det.unsqueeze(-3))
         u = lb + torch.where(detected[..., None, None], detect, log_miss.unsqueeze(-3))
-        row, col, peak = _argmax_cells(u)
+        row, col, peak = _argmax_cells(u, centroid)
         return u.sub_(peak[..., None, None]), row, col
     same = (r.dtype, r.shape) == (lb.dtype, lb.shape)  # then in place: one temporary fewer
     u = torch.add(lb, r, alpha=-0.5 / noise_std**2, out=r if same else None)
-    row, col, peak = _argmax_cells(u)  # subtracting the max moves no cell past the maximum
+    # subtracting the max moves no cell past the maximum, and keeps the maximal cells' ties
+    row, col, peak = _argmax_cells(u, centroid)
     return u.sub_(peak[..., None, None]), row, col
 
 
@@ -819,6 +855,7 @@ def _run_cpu_kernel(
     n, m = lb.shape[0], lb.shape[1]
     new, est, img = _chunk_outputs(lb, need_image_mean, out)
     cells = torch.empty((n, m, 2), dtype=torch.int64)
+    centroid = torch.empty((n, m, 2)) if config.estimator == "argmax" else None
     stats = None
     if stats_out is not None:
         if stats_out.shape != (*batch, m, 6) or not stats_out.is_contiguous():
@@ -846,9 +883,12 @@ def _run_cpu_kernel(
         stats=stats,
         detected=detected,
         detection=detection,
+        centroid=centroid,
     )
-    if config.estimator == "argmax":
-        est = _cell_centres(cells[..., 0], cells[..., 1], config.area_size / lb.shape[-1], lb.dtype)
+    if centroid is not None:
+        est = _cell_centres(
+            centroid[..., 0], centroid[..., 1], config.area_size / lb.shape[-1], lb.dtype
+        )
     else:
         est = estimate(new, config.area_size, config.estimator)
     return _batch_shaped(new, est, img, log_belief.shape, batch)

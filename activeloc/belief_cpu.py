@@ -152,6 +152,7 @@ def measure(
     stats=None,
     detected=None,
     detection=None,
+    centroid=None,
 ):
     """Run the op on a flat batch ``lb`` (n, m, G, G) measured from ``robot`` (n, 2) with ``z``
     (n, m); ``centres`` (G,) are the cell centres along either axis, ``field_kind`` 1 for the
@@ -162,7 +163,8 @@ def measure(
 
     ``detected`` (n, m) bool and ``detection`` (n, G, G), given together: the update with
     detections and misses of :func:`activeloc.belief.sensing_measurement_step` (``z`` of a
-    missed target is not read).
+    missed target is not read). ``centroid`` (n, m, 2) float32, unless None, receives the mean
+    (row, col) of each target's maximal cells: its ``cells`` where the maximum is unique.
     """
     load()
     empty = lb.new_empty(0)
@@ -181,6 +183,7 @@ def measure(
         stats if stats is not None else empty,
         detected,
         detection,
+        centroid,
     )
 
 

@@ -71,7 +71,9 @@ class EnvParams:
     reward: str = "error"
     target_init: str = "central"  # "central": uniform in [L/4, 3L/4]^2; "uniform": whole area
     start_init: str = "ring"  # "ring" (authors' code), "center", "uniform"
-    estimator: str = "argmax"  # "argmax" cell centre, "mean" posterior mean, "corner" (authors')
+    # "argmax" cell centre (mean centre of tied maximal cells), "mean" posterior mean, "corner"
+    # (authors')
+    estimator: str = "argmax"
     predict: bool = False  # Bayes prediction (Gaussian blur) before each update, moving targets
     measure_at_reset: bool = True  # the authors' code does not use the measurement at reset
     clamp_robot: bool = True  # the authors' code lets the robot leave the area

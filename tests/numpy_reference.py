@@ -74,17 +74,20 @@ def run_filter(sensor, robots, measurements, sigma, grid_size, area_size) -> np.
 
 
 def estimate_argmax(log_belief: np.ndarray, area_size: float) -> np.ndarray:
-    """Centre of the first maximal cell in row-major order, per target -> (m, 2) as (x, y)."""
+    """Centre of the maximal cell per target -> (m, 2) as (x, y); where several cells share the
+    maximum, the mean of their centres."""
     m, G, _ = log_belief.shape
     cell = area_size / G
     out = np.zeros((m, 2))
     for i in range(m):
-        best, best_rc = -np.inf, None
+        best, tied = -np.inf, []
         for r in range(G):
             for c in range(G):
-                if log_belief[i, r, c] > best:  # strict: ties keep the earlier cell
-                    best, best_rc = log_belief[i, r, c], (r, c)
-        r, c = best_rc
+                if log_belief[i, r, c] > best:
+                    best, tied = log_belief[i, r, c], [(r, c)]
+                elif log_belief[i, r, c] == best:
+                    tied.append((r, c))
+        r, c = np.mean(tied, axis=0)
         out[i] = ((c + 0.5) * cell, (r + 0.5) * cell)
     return out
 

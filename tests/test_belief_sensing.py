@@ -15,6 +15,7 @@ import torch
 from activeloc import ActiveLocalizationEnv
 from activeloc import belief as B
 from activeloc import world as W
+from activeloc.sensors import RangeSensor
 
 L = 20.0
 WORLD = dict(num_obstacles=8, max_range=9.0, line_of_sight=True, detection_prob=0.9)
@@ -328,3 +329,72 @@ def test_the_measure_op_refuses_bad_detections(cpp_kernel):
     for (det, plane), message in bad:
         with pytest.raises(RuntimeError, match=message):
             torch.ops.activeloc.measure(lb, *args, det, plane)
+
+
+@pytest.mark.parametrize("kernel", ["torch", "cpp"])
+@pytest.mark.parametrize("sensor", ["bearing", "range"])
+def test_a_target_never_detected_is_estimated_at_the_centroid_of_its_maximal_cells(
+    sensor, kernel, request
+):
+    # A short range: most targets are never detected, so their beliefs stay flat on every cell
+    # no miss has ruled out (exact ties at the maximum 0). Their estimate is the mean centre of
+    # those cells; a belief with a unique maximum keeps its argmax cell's centre.
+    if kernel == "cpp":
+        request.getfixturevalue("cpp_kernel")
+    G = 24
+    env = ActiveLocalizationEnv(
+        num_targets=3,
+        sensor=sensor,
+        grid_size=G,
+        batch_size=(6,),
+        seed=4,
+        belief_kernel=kernel,
+        num_obstacles=8,
+        max_range=7.0,
+        line_of_sight=True,
+    )
+    torch.manual_seed(4)
+    td = env.reset()
+    centres = B.cell_centers(G, L)
+    seen_flat = seen_peak = 0
+    for _ in range(8):
+        td = env.step(td.set("action", env.action_spec.rand()))["next"]
+        lb, est = td["log_belief"], td["target_estimate"]
+        for b in range(lb.shape[0]):
+            for i in range(lb.shape[1]):
+                rows, cols = torch.nonzero(lb[b, i] == lb[b, i].max(), as_tuple=True)
+                if rows.numel() > 1:
+                    seen_flat += 1
+                    want = torch.stack((centres[cols].mean(), centres[rows].mean()))
+                    torch.testing.assert_close(est[b, i], want, atol=1e-5, rtol=0)
+                else:
+                    seen_peak += 1
+                    want = torch.stack((centres[cols[0]], centres[rows[0]]))
+                    assert torch.equal(est[b, i], want)
+    assert seen_flat > 0 and seen_peak > 0  # the case had both kinds of belief
+
+
+def test_the_cpp_centroid_is_the_torch_centroid_on_tied_planes(cpp_kernel):
+    # Planes with a unique maximum, two distant tied cells, a tied block and a flat plane, through
+    # the op and through the torch step's rule, on the same belief and reading.
+    G, m = 16, 4
+    lb = torch.full((2, m, G, G), -30.0)
+    lb[:, 0, 5, 7] = 0.0
+    lb[:, 1, 2, 3] = lb[:, 1, 12, 14] = 0.0
+    lb[:, 2, 4:9, 1:6] = 0.0
+    lb[:, 3] = 0.0
+    robot = torch.tensor([[3.0, 4.0], [15.0, 2.0]])
+    cfg = B.KernelConfig(RangeSensor(), 1.0, L, G)
+    # A miss everywhere (q = 0): the likelihood is flat, the ties survive the update exactly.
+    detected = torch.zeros(2, m, dtype=torch.bool)
+    q = torch.zeros(2, G, G)
+    z = torch.zeros(2, m)
+    _, est_cpp, _ = B._run_cpu_kernel(cfg, lb, robot, z, sensing=(detected, q))
+    _, est_torch, _ = B.sensing_measurement_step(cfg, lb, robot, z, detected, q)
+    assert torch.equal(est_cpp, est_torch)
+    xs = B.cell_centers(G, L)
+    torch.testing.assert_close(est_torch[:, 0], torch.stack((xs[7], xs[5])).expand(2, 2))
+    mid = torch.stack(((xs[3] + xs[14]) / 2, (xs[2] + xs[12]) / 2))
+    torch.testing.assert_close(est_torch[:, 1], mid.expand(2, 2))
+    torch.testing.assert_close(est_torch[:, 2], torch.stack((xs[3], xs[6])).expand(2, 2))
+    torch.testing.assert_close(est_torch[:, 3], torch.tensor([L / 2, L / 2]).expand(2, 2))

@@ -68,9 +68,9 @@ def test_bearing_three_by_three_exact_log_likelihood():
     assert torch.allclose(ll, expected, atol=1e-6)
     post = one_update(sensor, [1.5, -1.5], [math.pi / 2], 0.5, xs, ys)
     assert torch.allclose(post, expected, atol=1e-6)  # the prior is flat and the max is already 0
-    # three tied cells in the middle column: the first in row-major order is (0, 1)
+    # three tied cells in the middle column: the estimate is their centroid, the middle cell
     est = B.estimate(post, 3.0)
-    assert torch.allclose(est, torch.tensor([[1.5, 0.5]]))
+    assert torch.allclose(est, torch.tensor([[1.5, 1.5]]))
     # the corner estimate averages the lower-left corners (1, 0), (1, 1), (1, 2) of the ties
     assert torch.allclose(B.estimate(post, 3.0, "corner"), torch.tensor([[1.0, 1.0]]))
 
@@ -83,7 +83,8 @@ def test_bearing_diagonal_ties_and_angle_identities():
     h, q, t = math.atan(0.5) ** 2 / 2, math.atan(0.25) ** 2 / 2, math.atan(2 / 3) ** 2 / 2
     expected = torch.tensor([[0.0, -h, -t], [-h, 0.0, -q], [-t, -q, 0.0]])
     assert torch.allclose(post, expected, atol=1e-6)
-    assert torch.allclose(B.estimate(post[None], 3.0), torch.tensor([[0.5, 0.5]]))
+    # the three diagonal cells tie: their centroid is the middle one
+    assert torch.allclose(B.estimate(post[None], 3.0), torch.tensor([[1.5, 1.5]]))
 
 
 def wrap_case(z):
@@ -100,8 +101,8 @@ def test_bearing_wrap_at_pi_gives_one_contiguous_region(z):
     _, n_regions = ndimage.label(high)
     assert n_regions == 1
     assert high[3, 0] and high[4, 0] and high[5, 0]  # the band straddles the seam at row 4
-    # every cell of row 4 (x < 8.9) has bearing exactly pi: all tie, the first one wins
-    assert torch.allclose(B.estimate(post[None, None], 9.0)[0, 0], torch.tensor([0.5, 4.5]))
+    # every cell of row 4 (x < 8.9) has bearing exactly pi: all tie, the estimate is their centroid
+    assert torch.allclose(B.estimate(post[None, None], 9.0)[0, 0], torch.tensor([4.5, 4.5]))
 
 
 def test_bearing_wrap_exact_values_across_the_seam():
@@ -138,8 +139,8 @@ def test_range_three_by_three_exact_log_likelihood():
     s2, s5, s8 = -0.0857864376, -0.7639320225, -1.6715728753
     expected = torch.tensor([[-0.5, 0.0, -0.5], [0.0, s2, s5], [-0.5, s5, s8]])
     assert torch.allclose(post, expected, atol=1e-6)
-    # ties at (0, 1) and (1, 0): argmax takes (0, 1), i.e. x = 1.5, y = 0.5
-    assert torch.allclose(B.estimate(post[None], 3.0), torch.tensor([[1.5, 0.5]]))
+    # ties at (0, 1) and (1, 0): the estimate is the mean of their centres, (1, 1)
+    assert torch.allclose(B.estimate(post[None], 3.0), torch.tensor([[1.0, 1.0]]))
     assert torch.allclose(B.estimate(post[None], 3.0, "corner"), torch.tensor([[0.5, 0.5]]))
 
 
@@ -209,9 +210,10 @@ def test_estimate_argmax_single_peak_is_row_y_column_x():
     assert torch.allclose(est, torch.tensor([[3.0, 5.0]]))  # x from column 1, y from row 2
 
 
-def test_estimate_ties_first_cell_for_argmax_average_for_corner():
+def test_estimate_ties_average_the_centres_for_argmax_the_corners_for_corner():
     lb = constructed({(2, 0): 0.0, (1, 3): 0.0})
-    assert torch.allclose(B.estimate(lb, 8.0, "argmax"), torch.tensor([[7.0, 3.0]]))  # (1, 3)
+    # centres (1, 5) and (7, 3) averaged
+    assert torch.allclose(B.estimate(lb, 8.0, "argmax"), torch.tensor([[4.0, 4.0]]))
     # lower-left corners (6, 2) and (0, 4) averaged
     assert torch.allclose(B.estimate(lb, 8.0, "corner"), torch.tensor([[3.0, 3.0]]))
 

@@ -14,7 +14,8 @@
 //
 // then in either case
 //   out = u - max(u)                                    (max-normalized log belief)
-//   cell = first maximal cell, row-major                (the argmax estimate)
+//   cell = first maximal cell, row-major                (the argmax)
+//   centroid = mean (row, col) of the maximal cells     (the estimate's cell; when asked)
 //   image = sum_i exp(out_i);  image_mean = mean(image) / max(image)   (when asked)
 //   stats_i = mean, std, correlation and entropy of exp(out_i)         (when asked)
 //
@@ -429,6 +430,7 @@ struct Env {
   float* stats;
   const bool* detected = nullptr;
   const float* q = nullptr;
+  float* centroid = nullptr;  // (m, 2): mean (row, col) of each target's maximal cells
 };
 
 struct Problem {
@@ -516,6 +518,22 @@ inline void measure_env(const Problem& p, const Env& e) {
     while (col < G - 1 && !(line[col] == top)) ++col;
     e.cells[2 * i] = row;
     e.cells[2 * i + 1] = col;
+    if (e.centroid != nullptr) {  // the maximal cells from the first one on
+      double rows = 0.0, cols = 0.0, count = 0.0;
+      for (int64_t r = row; r < G; ++r) {
+        if (!(rm[r] == top)) continue;
+        const float* at = u + i * C + r * G;
+        for (int64_t c = (r == row ? col : 0); c < G; ++c) {
+          if (at[c] == top) {
+            rows += static_cast<double>(r);
+            cols += static_cast<double>(c);
+            count += 1.0;
+          }
+        }
+      }
+      e.centroid[2 * i] = count > 0 ? static_cast<float>(rows / count) : static_cast<float>(row);
+      e.centroid[2 * i + 1] = count > 0 ? static_cast<float>(cols / count) : static_cast<float>(col);
+    }
   }
   // B: kBlock rows at a time, each target's block of the normalized belief streamed out in
   // one burst (a contiguous span: streaming row by row, or with other work between the stores,

@@ -31,12 +31,14 @@ void check_float(const at::Tensor& t, const char* name, std::initializer_list<in
 // (row, col); image_mean: (n,) float32 and stats: (n, m, 6) float32 (mean x, mean y, std x,
 // std y, correlation, entropy of each target's belief), each empty when not wanted; detected
 // (n, m) bool and detection (n, G, G) float32 (each cell's detection probability q), both or
-// neither: the update with detections and misses.
+// neither: the update with detections and misses; centroid (n, m, 2) float32, when given: the
+// mean (row, col) of each target's maximal cells (its argmax cell where that is unique).
 void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Tensor& centres,
              const at::Tensor& z, double scale, int64_t field_kind, bool periodic,
              const at::Tensor& out, const at::Tensor& cells, const at::Tensor& image_mean,
              const at::Tensor& stats, const std::optional<at::Tensor>& detected,
-             const std::optional<at::Tensor>& detection) {
+             const std::optional<at::Tensor>& detection,
+             const std::optional<at::Tensor>& centroid) {
   TORCH_CHECK(log_belief.dim() == 4 && log_belief.size(2) == log_belief.size(3),
               "activeloc::measure: log_belief must be (n, m, G, G), got ", log_belief.sizes());
   const int64_t n = log_belief.size(0), m = log_belief.size(1), G = log_belief.size(2);
@@ -67,6 +69,8 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
     check_tensor(*detected, "activeloc::measure", "detected", at::kBool, "bool", {n, m});
     check_float(*detection, "detection", {n, G, G});
   }
+  if (centroid.has_value()) check_float(*centroid, "centroid", {n, m, 2});
+  float* ce = centroid.has_value() ? centroid->mutable_data_ptr<float>() : nullptr;
   const float* lb = log_belief.const_data_ptr<float>();
   float* o = out.mutable_data_ptr<float>();
   TORCH_CHECK(o + n * m * G * G <= lb || lb + n * m * G * G <= o,
@@ -91,7 +95,8 @@ void measure(const at::Tensor& log_belief, const at::Tensor& robot, const at::Te
                                        cp + 2 * b * m, need_image ? ip + b : nullptr,
                                        need_stats ? sp + 6 * b * m : nullptr,
                                        sensing ? dp + b * m : nullptr,
-                                       sensing ? qp + b * C : nullptr});
+                                       sensing ? qp + b * C : nullptr,
+                                       ce != nullptr ? ce + 2 * b * m : nullptr});
     activeloc::stream_fence();
   });
 }
@@ -182,7 +187,8 @@ TORCH_LIBRARY(activeloc, lib) {
   lib.def(
       "measure(Tensor log_belief, Tensor robot, Tensor centres, Tensor z, float scale, "
       "int field_kind, bool periodic, Tensor(a!) out, Tensor(b!) cells, Tensor(c!) image_mean, "
-      "Tensor(d!) stats, Tensor? detected=None, Tensor? detection=None) -> ()");
+      "Tensor(d!) stats, Tensor? detected=None, Tensor? detection=None, "
+      "Tensor(e!)? centroid=None) -> ()");
   lib.def("predict(Tensor log_belief, Tensor kernel, Tensor(a!) out) -> ()");
   lib.def(
       "detection(Tensor robot, Tensor heading, Tensor discs, Tensor centres, float? max_range, "
