@@ -517,3 +517,65 @@ def test_world_partial_reset():
     out = env.reset(state)
     torch.testing.assert_close(out["observation"], _expected_world_obs(out, env))
     torch.testing.assert_close(out["observation"][0], state["observation"][0])
+
+
+# ------------------------------------------------------------------------------ belief grid
+def _block_mass_by_hand(log_belief, n):
+    """Each target's mass on n x n blocks, cell by cell: (*B, m, G, G) -> (*B, m n^2)."""
+    G = log_belief.shape[-1]
+    h = (log_belief.double() - log_belief.double().amax((-2, -1), keepdim=True)).exp()
+    h = h / h.sum((-2, -1), keepdim=True)
+    f = G // n
+    out = torch.zeros(*log_belief.shape[:-2], n * n, dtype=torch.float64)
+    for r in range(G):
+        for c in range(G):
+            out[..., (r // f) * n + c // f] += h[..., r, c]
+    return out.float()
+
+
+@pytest.mark.parametrize("batch_size", [(), (3,)])
+@pytest.mark.parametrize("world", [{}, FOREST], ids=["empty", "forest"])
+def test_belief_grid_blocks_follow_the_belief(world, batch_size):
+    n, m = 4, TINY["num_targets"]
+    env = _env(batch_size=batch_size, belief_grid=n, belief_stats=True, **world)
+    check_env_specs(env, seed=1)
+    plain = _env(batch_size=batch_size, belief_stats=True, **world).transform[-1]
+    vec = env.transform[-1]
+    assert vec.observation_size(m) == plain.observation_size(m) + m * n * n
+    td = env.rollout(3, break_when_any_done=False)
+    width = m * n * n
+    assert not vec.time_feature  # so the blocks are the vector's last part
+    for sub in (td, td["next"]):
+        blocks = sub["observation"][..., -width:]
+        want = _block_mass_by_hand(sub["log_belief"], n).flatten(-2)
+        torch.testing.assert_close(blocks, want, atol=1e-6, rtol=1e-5)
+        torch.testing.assert_close(blocks.unflatten(-1, (m, n * n)).sum(-1), torch.ones_like(
+            blocks[..., :m]
+        ))  # fmt: skip
+    spec = env.observation_spec["observation"]
+    assert isinstance(spec, Bounded)
+    low, high = spec.space.low[..., -width:], spec.space.high[..., -width:]
+    assert torch.all(low == 0) and torch.all(high == 1)
+
+
+def test_belief_grid_of_one_cell_and_of_a_flat_belief():
+    lb = torch.full((2, 8, 8), -60.0)
+    lb[0, 1, 6] = 0.0  # row 1 (y), column 6 (x): block row 0, block column 3 of a 4 x 4 grid
+    lb[1] = 0.0  # flat: every block holds 1 / 16
+    from activeloc.transforms import belief_grid_mass
+
+    mass = belief_grid_mass(lb, 4)
+    assert mass.shape == (2, 16)
+    assert mass[0].argmax().item() == 3 and mass[0, 3].item() == pytest.approx(1.0)
+    torch.testing.assert_close(mass[1], torch.full((16,), 1 / 16))
+
+
+def test_belief_grid_refuses_bad_values():
+    with pytest.raises(ValueError, match="belief_grid must be an integer >= 0"):
+        MultimodalObservation("bearing", 20.0, belief_grid=-1)
+    with pytest.raises(ValueError, match="belief_grid must be an integer >= 0"):
+        MultimodalObservation("bearing", 20.0, belief_grid=True)
+    with pytest.raises(ValueError, match="belief_grid must divide the env's grid_size 16"):
+        _ = _env(belief_grid=5).observation_spec
+    with pytest.raises(ValueError, match="belief_grid must divide the env's grid_size 16"):
+        _env(belief_grid=5).reset()
