@@ -1,6 +1,7 @@
 """The belief's CPU kernels: the C++ torch ops ``torch.ops.activeloc.measure`` (the measurement
 step, with detections and misses in worlds with limited sensing), ``predict`` (the Bayes
-prediction) and ``detection`` (every cell's detection probability).
+prediction), ``detection`` (every cell's detection probability) and ``segment_blocked`` (the
+line-of-sight test of many points, the planners' hot spot in a forest).
 
 The source is ``activeloc/csrc/belief_step.cpp``. :func:`load` builds it on first use with
 :func:`torch.utils.cpp_extension.load` (the system's C++ compiler and ``ninja``; about half a
@@ -33,7 +34,7 @@ import torch
 
 from activeloc.sensors import _ATAN_COEFFS
 
-__all__ = ["load", "available", "measure", "predict", "detection", "BuildError"]
+__all__ = ["load", "available", "measure", "predict", "detection", "segment_blocked", "BuildError"]
 
 SOURCE = Path(__file__).with_name("csrc") / "belief_step.cpp"
 # -fno-trapping-math lets the selects of the atan2 and the clamps vectorize; no code here reads
@@ -111,7 +112,7 @@ def _register_fake():
     # The op only writes its out-arguments: under torch.compile's tracing there is nothing to do.
     if not hasattr(torch.library, "register_fake"):
         return
-    for op in ("activeloc::measure", "activeloc::detection"):
+    for op in ("activeloc::measure", "activeloc::detection", "activeloc::segment_blocked"):
         try:
             torch.library.register_fake(op, _no_output)
         except RuntimeError:  # already registered in this process
@@ -205,6 +206,14 @@ def detection(sensing, robot, heading, discs, centres, out):
         None if sensing.detection_decay is None else float(sensing.detection_decay),
         out,
     )
+
+
+def segment_blocked(robot, points, discs, out):
+    """:func:`activeloc.world.segment_blocked` into ``out`` (n, P) bool: whether the segment from
+    each robot (n, 2) to each of its points (n, P, 2) crosses one of its discs (n, K, 3).
+    Contiguous float32 CPU tensors; the same float32 formula, so the same answers."""
+    load()
+    torch.ops.activeloc.segment_blocked(robot, points, discs, out)
 
 
 def predict(lb, taps, out):

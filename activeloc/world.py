@@ -168,7 +168,17 @@ def segment_blocked(robot: torch.Tensor, points: torch.Tensor, discs: torch.Tens
     ``t = u.w / u.u``: for ``0 < t < 1`` its squared distance is ``(u x w)^2 / u.u``, for
     ``t >= 1`` it is the point itself. The robot is never inside a disc, so ``t <= 0`` never
     blocks. A point inside a disc counts as blocked.
+
+    On float32 CPU tensors this runs as the C++ op of :mod:`activeloc.belief_cpu` where it
+    builds (the same float32 formula, product by product, so the same answers; the planners'
+    visibility of their belief points is most of their time in a forest), else in torch.
     """
+    if _cpp_segments(robot, points, discs):
+        return _segment_blocked_cpp(robot, points, discs)
+    return _segment_blocked_torch(robot, points, discs)
+
+
+def _segment_blocked_torch(robot, points, discs) -> torch.Tensor:
     ux = points[..., 0] - robot[..., 0:1]  # (*B, n)
     uy = points[..., 1] - robot[..., 1:2]
     uu = ux * ux + uy * uy
@@ -182,6 +192,30 @@ def segment_blocked(robot: torch.Tensor, points: torch.Tensor, discs: torch.Tens
         near = (dot < uu) | ((ux - wx).square() + (uy - wy).square() < r2)
         out |= (cross * cross < r2 * uu) & (dot > 0) & near
     return out
+
+
+def _cpp_segments(robot, points, discs) -> bool:
+    tensors = (robot, points, discs)
+    if any(t.device.type != "cpu" or t.dtype != torch.float32 or t.requires_grad for t in tensors):
+        return False
+    if torch.compiler.is_compiling():
+        return False
+    from activeloc import belief_cpu
+
+    return belief_cpu.available()
+
+
+def _segment_blocked_cpp(robot, points, discs) -> torch.Tensor:
+    from activeloc import belief_cpu
+
+    batch = torch.broadcast_shapes(robot.shape[:-1], points.shape[:-2], discs.shape[:-2])
+    n, k, items = points.shape[-2], discs.shape[-2], math.prod(batch)
+    r = robot.expand(*batch, 2).reshape(items, 2).contiguous()
+    p = points.expand(*batch, n, 2).reshape(items, n, 2).contiguous()
+    d = discs.expand(*batch, k, 3).reshape(items, k, 3).contiguous()
+    out = torch.empty(items, n, dtype=torch.bool)
+    belief_cpu.segment_blocked(r, p, d, out)
+    return out.view(*batch, n)
 
 
 def visible(

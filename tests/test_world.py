@@ -88,14 +88,17 @@ def clean_compare(actual, ref, clean):
 
 
 def check_estimate(est, env_belief, ref_belief, clean_all):
-    """The env's estimate is the argmax of its own belief; with no cell left out it is also a
-    maximal cell of the reference (the same cell unless the top two nearly tie)."""
+    """The env's estimate is the argmax of its own belief (the mean centre of its maximal cells
+    where several tie); with no cell left out and a unique maximum it is also a maximal cell of
+    the reference (the same cell unless the top two nearly tie)."""
     np.testing.assert_allclose(est, R.estimate_argmax(env_belief, L), atol=1e-5)
     if not clean_all:
         return
     cell = L / G
     ref_est = R.estimate_argmax(ref_belief, L)
     for i in range(est.shape[0]):
+        if (env_belief[i] == env_belief[i].max()).sum() > 1:
+            continue  # a centroid of tied cells need not be one of them
         col, row = (est[i] / cell).astype(int)
         top = ref_belief[i].max()
         assert ref_belief[i, row, col] >= top - 2 * REL_TOL * (1 + abs(top))
@@ -641,3 +644,41 @@ def test_occupancy_intervals_equal_the_cell_by_cell_definition(G):
             d = (d * 2 * G / L).round() * L / (2 * G)
         assert torch.equal(W.occupancy(d, G, L), W._occupancy_reference(d, G, L))
     assert not W.occupancy(torch.zeros(2, 0, 3), G, L).any()
+
+
+@pytest.mark.parametrize("K", [0, 1, 24])
+def test_the_cpp_segment_test_answers_as_the_torch_form(K, cpp_kernel):
+    # Random robots, points and discs, plus points on the discs' rims, on the tangents from the
+    # robot, at the robot itself and radius-0 padding: the C++ op must give torch's float32
+    # answers bit for bit, with every broadcast of the planners (plans x shared points).
+    g = torch.Generator().manual_seed(K)
+    N, S, n = 3, 5, 200
+    robot = torch.rand(N, S, 2, generator=g) * 20
+    discs = torch.cat((torch.rand(N, 1, K, 2, generator=g) * 20,
+                       0.3 + torch.rand(N, 1, K, 1, generator=g)), -1)  # fmt: skip
+    if K > 1:
+        discs[:, :, -1, 2] = 0.0  # padding
+    points = torch.rand(N, 1, n, 2, generator=g) * 20
+    if K:
+        angle = torch.rand(N, 1, 40, generator=g) * 2 * math.pi
+        centre, radius = discs[:, :, :1, :2], discs[:, :, :1, 2:]
+        rim = centre + radius * torch.stack((angle.cos(), angle.sin()), -1)
+        points[:, :, :40] = rim
+        w = centre[:, 0, 0] - robot[:, 0]  # (N, 2): the tangents from plan 0's robot to disc 0
+        d, rad = w.norm(dim=-1), radius[:, 0, 0, 0]  # (N,)
+        ang = torch.asin((rad / d).clamp(max=1.0))
+        length = (d**2 - rad**2).clamp_min(0).sqrt()
+        for i, sign in enumerate((1.0, -1.0)):
+            c, s = torch.cos(sign * ang), torch.sin(sign * ang)
+            ux, uy = w[:, 0] / d * length, w[:, 1] / d * length
+            t = torch.stack((ux * c - uy * s, ux * s + uy * c), -1)  # the tangent point's offset
+            points[:, 0, 40 + i] = robot[:, 0] + 2.0 * t  # beyond the tangent point
+    points[:, :, 50] = robot[:, :1]  # the robot's own position
+    got = W.segment_blocked(robot, points, discs)
+    want = W._segment_blocked_torch(robot, points, discs)
+    assert got.shape == want.shape == (N, S, n)
+    assert torch.equal(got, want)
+    if K:
+        assert got.any() and not got.all()
+    flat = W.segment_blocked(robot[:, 0], points[:, 0], discs[:, 0])  # (N, n): one robot each
+    assert torch.equal(flat, W._segment_blocked_torch(robot[:, 0], points[:, 0], discs[:, 0]))

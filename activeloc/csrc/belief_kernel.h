@@ -825,6 +825,34 @@ inline bool los_blocked(float ux, float uy, float uu, float wx, float wy, float 
   return mul_r(cross, cross) < mul_r(r2, uu) && dot > 0.0f && near;
 }
 
+// world.segment_blocked for one robot p (2,) and n points (n, 2) against K discs (K, 3): out[j]
+// = whether the segment from p to point j crosses a disc. The torch form's float32 formula,
+// each product and sum rounded as torch rounds them (no fused multiply-adds: the attribute),
+// one disc at a time over contiguous rows of the points' offsets, so the loop vectorizes.
+__attribute__((optimize("fp-contract=off"))) inline void segment_blocked_item(
+    const float* __restrict robot, const float* __restrict points, int64_t n,
+    const float* __restrict discs, int64_t K, float* __restrict ux, float* __restrict uy,
+    float* __restrict uu, uint8_t* __restrict out) {
+  const float px = robot[0], py = robot[1];
+  for (int64_t j = 0; j < n; ++j) {
+    ux[j] = points[2 * j] - px;
+    uy[j] = points[2 * j + 1] - py;
+    uu[j] = ux[j] * ux[j] + uy[j] * uy[j];
+    out[j] = 0;
+  }
+  for (int64_t k = 0; k < K; ++k) {
+    const float wx = discs[3 * k] - px, wy = discs[3 * k + 1] - py;
+    const float r2 = discs[3 * k + 2] * discs[3 * k + 2];
+    for (int64_t j = 0; j < n; ++j) {
+      const float dot = ux[j] * wx + uy[j] * wy;
+      const float cross = ux[j] * wy - uy[j] * wx;
+      const float ex = ux[j] - wx, ey = uy[j] - wy;
+      const bool near = (dot < uu[j]) | (ex * ex + ey * ey < r2);
+      out[j] |= static_cast<uint8_t>((cross * cross < r2 * uu[j]) & (dot > 0.0f) & near);
+    }
+  }
+}
+
 // q of the cells [c0, c1] of one row (offsets ux[c] and uy from the robot) from the range
 // alone: p_d where ux^2 + uy^2 <= range^2, else 0.
 inline void fill_row(float* __restrict q, const float* __restrict ux, float uy, int64_t c0,

@@ -181,6 +181,32 @@ void detection(const at::Tensor& robot, const at::Tensor& heading, const at::Ten
   });
 }
 
+// robot: (n, 2); points: (n, P, 2); discs: (n, K, 3) (radius 0: none), K may be 0; out: (n, P)
+// bool, whether the segment from each robot to each of its points crosses one of its discs.
+void segment_blocked(const at::Tensor& robot, const at::Tensor& points, const at::Tensor& discs,
+                     const at::Tensor& out) {
+  constexpr const char* op = "activeloc::segment_blocked";
+  TORCH_CHECK(robot.dim() == 2, op, ": robot must be (n, 2), got ", robot.sizes());
+  TORCH_CHECK(points.dim() == 3, op, ": points must be (n, P, 2), got ", points.sizes());
+  TORCH_CHECK(discs.dim() == 3, op, ": discs must be (n, K, 3), got ", discs.sizes());
+  const int64_t n = robot.size(0), P = points.size(1), K = discs.size(1);
+  check_float(robot, "robot", {n, 2}, op);
+  check_float(points, "points", {n, P, 2}, op);
+  check_float(discs, "discs", {n, K, 3}, op);
+  check_tensor(out, op, "out", at::kBool, "bool", {n, P});
+  const float* rb = robot.const_data_ptr<float>();
+  const float* pp = points.const_data_ptr<float>();
+  const float* dp = discs.const_data_ptr<float>();
+  uint8_t* o = reinterpret_cast<uint8_t*>(out.mutable_data_ptr<bool>());
+  at::parallel_for(0, n, 1, [&](int64_t b0, int64_t b1) {
+    std::vector<float> scratch(3 * static_cast<size_t>(P));
+    for (int64_t b = b0; b < b1; ++b)
+      activeloc::segment_blocked_item(rb + 2 * b, pp + 2 * P * b, P, dp + 3 * K * b, K,
+                                      scratch.data(), scratch.data() + P,
+                                      scratch.data() + 2 * P, o + P * b);
+  });
+}
+
 }  // namespace
 
 TORCH_LIBRARY(activeloc, lib) {
@@ -193,10 +219,12 @@ TORCH_LIBRARY(activeloc, lib) {
   lib.def(
       "detection(Tensor robot, Tensor heading, Tensor discs, Tensor centres, float? max_range, "
       "float? fov, bool line_of_sight, float prob, float? decay, Tensor(a!) out) -> ()");
+  lib.def("segment_blocked(Tensor robot, Tensor points, Tensor discs, Tensor(a!) out) -> ()");
 }
 
 TORCH_LIBRARY_IMPL(activeloc, CPU, lib) {
   lib.impl("measure", &measure);
   lib.impl("predict", &predict);
+  lib.impl("segment_blocked", &segment_blocked);
   lib.impl("detection", &detection);
 }
