@@ -12,7 +12,8 @@ planner results (e.g. one ``--policy lookahead --json``)::
 and the learned rows, ``OUT=docs/data/forest bash benchmarks/learned_rows.sh RECIPE EXPERIMENT
 SEED`` (``EXPERIMENT_sSEED.json``, the actor scored on the same episodes). One row per density,
 sensor, m and policy: mean / median / p95 of the final error, the decision time per env-step,
-and the mean over Greedy-Local's in the same cell.
+and the mean over Greedy-Local's and over the best planner's of the same cell (the planner with
+the lowest mean there), the decision time over the best planner's.
 
     python benchmarks/forest_table.py [--data docs/data/forest] [--markdown FILE]
 """
@@ -55,26 +56,42 @@ def load(data: Path) -> dict:
     return cells
 
 
+def best_planner(rows: dict) -> str | None:
+    """The name of the cell's planner with the lowest mean final error (None if it has none)."""
+    planners = [p for p in PLANNERS if p in rows]
+    return min(planners, key=lambda p: rows[p]["final_error_mean"]) if planners else None
+
+
+def _ratio(res: dict, ref: dict | None) -> str:
+    if ref is None or ref["final_error_mean"] <= 0:
+        return "—"
+    return f"{res['final_error_mean'] / ref['final_error_mean']:.2f}x"
+
+
 def table(cells: dict) -> str:
+    """One row per cell and policy; every row's mean over Greedy-Local's and over the best
+    planner's of its cell (named in the column), and its decision time over the best
+    planner's."""
     lines = [
-        "| forest | sensor | m | policy | mean / median / p95 | x Greedy-Local | ms / env-step |",
-        "|---|---|---|---|---|---|---|",
+        "| forest | sensor | m | policy | mean / median / p95 | x Greedy-Local | x best planner "
+        "| ms / env-step | x best planner's time |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key in sorted(cells):
         rows = cells[key]
-        ref = rows.get("greedy-local")
+        best = best_planner(rows)
+        ref, top = rows.get("greedy-local"), rows.get(best)
         order = [p for p in PLANNERS if p in rows] + sorted(n for n in rows if n not in PLANNERS)
         for name in order:
             res = rows[name]
-            ratio = (
-                f"{res['final_error_mean'] / ref['final_error_mean']:.2f}x"
-                if ref is not None and ref["final_error_mean"] > 0
-                else "—"
-            )
+            t, t_top = res["decision_ms_per_env_step"], top and top["decision_ms_per_env_step"]
+            time_ratio = f"{t / t_top:.3f}x" if t_top else "—"
+            vs_best = f"{_ratio(res, top)} ({best})" if top is not None else "—"
             lines.append(
                 f"| {DENSITIES.get(key[0], key[0])} | {key[1]} | {key[2]} | {name} | "
                 f"{res['final_error_mean']:.3f} / {res['final_error_median']:.3f} / "
-                f"{res['final_error_p95']:.3f} | {ratio} | {res['decision_ms_per_env_step']:.3f} |"
+                f"{res['final_error_p95']:.3f} | {_ratio(res, ref)} | {vs_best} | {t:.3f} | "
+                f"{time_ratio} |"
             )
     return "\n".join(lines) + "\n"
 

@@ -37,3 +37,21 @@ def test_rows_ratios_and_learned_names(tmp_path, capsys):
     assert "| 8.00x |" in rows[0] and "| 0.40x |" in rows[3]
     assert "| 1.000 / 0.500 / 3.000 |" in rows[1]
     assert any(line.startswith("| none | bearing | 2 | greedy-local") for line in out)
+
+
+def test_every_row_is_also_set_against_the_best_planner_of_its_cell(tmp_path, capsys):
+    # fisher-estimate is the best planner of the sparse cell, lookahead of the dense one
+    rows = [_res("greedy-local", 1.0), _res("lookahead", 0.25), _res("fisher-estimate", 0.5)]
+    rows += [_res("greedy-local", 0.8, 8), _res("fisher-estimate", 0.4, 8)]
+    (tmp_path / "planners.json").write_text(json.dumps(rows))
+    slow = {**_res("checkpoint", 0.5), "decision_ms_per_env_step": 0.01}
+    (tmp_path / "forest_dense_bearing_m2_s0.json").write_text(json.dumps([slow]))
+    assert forest_table.main(["--data", str(tmp_path)]) == 0
+    out = capsys.readouterr().out.splitlines()
+    dense = {r.split(" | ")[3]: r for r in out if r.startswith("| dense")}
+    sparse = {r.split(" | ")[3]: r for r in out if r.startswith("| sparse")}
+    assert "| 2.00x (lookahead) |" in dense["forest_dense_bearing_m2 (seed 0)"]
+    assert "| 0.010x |" in dense["forest_dense_bearing_m2 (seed 0)"]  # a hundredth of the time
+    assert "| 1.00x (lookahead) |" in dense["lookahead"]
+    assert "| 2.00x (fisher-estimate) |" in sparse["greedy-local"]
+    assert forest_table.best_planner({"checkpoint": slow}) is None
