@@ -1,0 +1,21 @@
+# @package _global_
+# recipe: distill
+# The dense-forest cell (bearing, m = 2): the multimodal actor (position, measurements,
+# estimates, belief statistics, detections, steps since each detection, 8 range-finder readings,
+# time) distilled by DAgger from Lookahead, the cell's non-myopic planner, 64 x 64 grid, 48k
+# frames (60 iterations); best.pt is the periodic evaluation's best (held-out episodes).
+#   OUT=docs/data/forest bash benchmarks/learned_rows.sh distill forest_dense_bearing_m2 0
+env:
+  sensor: bearing
+  num_targets: 2
+  grid_size: 64
+  target_motion: static
+  extra: {num_obstacles: 24, max_range: 8.0, line_of_sight: true}
+model:
+  activation: tanh
+dagger:
+  expert: lookahead
+collector:
+  total_frames: 48_000
+checkpoint:
+  keep_best: true
