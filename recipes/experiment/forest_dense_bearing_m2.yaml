@@ -3,7 +3,7 @@
 # The dense-forest cell (bearing, m = 2): the multimodal actor (position, measurements,
 # estimates, belief statistics, detections, steps since each detection, 8 range-finder readings,
 # time) distilled by DAgger from Lookahead, the cell's non-myopic planner, 64 x 64 grid, 48k
-# frames (60 iterations); best.pt is the periodic evaluation's best (held-out episodes).
+# frames (60 iterations).
 #   OUT=docs/data/forest bash benchmarks/learned_rows.sh distill forest_dense_bearing_m2 0
 env:
   sensor: bearing
@@ -17,5 +17,3 @@ dagger:
   expert: lookahead
 collector:
   total_frames: 48_000
-checkpoint:
-  keep_best: true
