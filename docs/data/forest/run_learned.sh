@@ -8,3 +8,4 @@ cd "$(dirname "$0")/../../.."
 run() { OUT=docs/data/forest bash benchmarks/learned_rows.sh "$@"; }
 run distill forest_dense_bearing_m2 0                      # DAgger from Lookahead, 48k frames
 run distill distill_forest_grid_lookahead_bearing_m2 0     # the same + the 8 x 8 belief grid
+run td3_multimodal finetune_forest_dense_bearing_m2 0      # TD3 from the first one, 48k frames
