@@ -217,11 +217,6 @@ def _check_env(spec: ModelSpec, env, path) -> None:
             f"{where} reads a range finder capped at max_range={spec.max_range}; the env has "
             f"max_range={p.max_range}"
         )
-    if spec.belief_grid and p.grid_size % spec.belief_grid:
-        raise CheckpointError(
-            f"{where} reads the belief on {spec.belief_grid} x {spec.belief_grid} blocks, which "
-            f"do not divide the env's grid_size={p.grid_size}"
-        )
     if spec.time_feature and p.max_steps != spec.max_steps:
         raise CheckpointError(
             f"{where} reads the remaining episode time of a {spec.max_steps}-step episode; the "

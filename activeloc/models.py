@@ -155,9 +155,6 @@ class ModelSpec:
     world_obs: bool = False
     num_rays: int = 8
     max_range: float | None = None
-    # the multimodal vector (or the image's, with ``vector``): + each target's belief mass on
-    # the area's belief_grid x belief_grid blocks (0: none); it must divide the env's grid size
-    belief_grid: int = 0
 
     def __post_init__(self):
         if self.vector is None:
@@ -226,13 +223,6 @@ class ModelSpec:
         nr = self.num_rays
         if isinstance(nr, bool) or not isinstance(nr, int) or nr < 1:
             fail("num_rays", "an integer >= 1")
-        bg = self.belief_grid
-        if isinstance(bg, bool) or not isinstance(bg, int) or bg < 0:
-            fail("belief_grid", "an integer >= 0")
-        if bg and self.obs == "image" and not self.vector:
-            fail("belief_grid", "0 for the image actor without model.vector (it is a vector part)")
-        if bg and self.actor_net == "target_sum":
-            fail("actor_net", "'mlp' with belief_grid (target_sum has no slot for the blocks)")
         hb = self.heading_bins
         if isinstance(hb, bool) or not isinstance(hb, int) or hb < 4:
             fail("heading_bins", "an integer >= 4")
@@ -266,7 +256,6 @@ class ModelSpec:
             vector=self.vector,
             world_obs=self.world_obs,
             num_rays=self.num_rays,
-            belief_grid=self.belief_grid,
         )
 
     @property
@@ -290,12 +279,9 @@ class ModelSpec:
     def observation_size(self) -> int:
         """Width D of the multimodal vector: the robot position (2), the per-target blocks
         (:meth:`target_blocks`, m values each), in a world (``world_obs``) the detections
-        (2 m) and range finder (``num_rays``), the belief grid (m ``belief_grid``^2), and 1 with
-        ``time_feature``."""
+        (2 m) and range finder (``num_rays``), and 1 with ``time_feature``."""
         world = 2 * self.num_targets + self.num_rays if self.world_obs else 0
-        grid = self.num_targets * self.belief_grid**2
-        per_target = sum(self.target_blocks()) * self.num_targets
-        return 2 + per_target + world + grid + int(self.time_feature)
+        return 2 + sum(self.target_blocks()) * self.num_targets + world + int(self.time_feature)
 
     def to_dict(self) -> dict:
         d = asdict(self)

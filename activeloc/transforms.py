@@ -159,24 +159,6 @@ def _belief_stats(td: TensorDictBase, area_size: float, normalize: bool) -> torc
     return st.flatten(-2)
 
 
-def _check_belief_grid(belief_grid) -> int:
-    if isinstance(belief_grid, bool) or not isinstance(belief_grid, int) or belief_grid < 0:
-        raise ValueError(f"belief_grid must be an integer >= 0, got {belief_grid!r}")
-    return belief_grid
-
-
-def belief_grid_mass(log_belief: torch.Tensor, n: int) -> torch.Tensor:
-    """Each target's probability mass in the n x n blocks of the area: (*B, m, G, G) -> (*B, m
-    n^2), blocks row-major (row = y), each target's summing to 1; ``n`` must divide G."""
-    G = log_belief.shape[-1]
-    if G % n:
-        raise ValueError(f"belief_grid must divide the env's grid_size {G}, got {n}")
-    h = B._exp_(B.normalize(log_belief))  # the maximal cell is 1: the sum is never 0
-    h = h / h.sum((-2, -1), keepdim=True)
-    f = G // n
-    return h.unflatten(-1, (n, f)).unflatten(-3, (n, f)).sum((-3, -1)).flatten(-2)
-
-
 def _belief_stats_bounds(m: int, grid: int, area_size: float, normalize: bool):
     """(low, high) lists of the 6m statistics of :func:`_belief_stats`."""
     side = 1.0 if normalize else area_size
@@ -209,8 +191,8 @@ class MultimodalObservation(_TdTransform):
     ``cos z_i, sin z_i`` and the size is 2 + 4m: an angle jumps from pi to -pi across the seam,
     its (cos, sin) pair does not.
 
-    Three options go beyond the paper's vector (all off by default) and are appended in this
-    order (the world's parts, below, come between the first two):
+    Two options go beyond the paper's vector (both off by default) and are appended in this
+    order:
 
     - ``belief_stats=True``: per target, six numbers from the normalized histogram
       (:func:`activeloc.belief.statistics`): posterior mean (x, y), standard deviations (x, y),
@@ -220,18 +202,13 @@ class MultimodalObservation(_TdTransform):
       thin wedge along the bearing), which every planner reads from the whole belief. With
       ``normalize`` the mean and standard deviations are divided by L and the entropy by its
       maximum ``log G^2`` (1 = uniform, 0 = one cell); otherwise world units and nats.
-    - ``belief_grid=n`` (n > 0): per target, the belief's probability mass in each of the n x n
-      blocks of the area (:func:`belief_grid_mass`, row-major, summing to 1), target by target:
-      +m n^2. The statistics summarize a belief by one mean and spread; a belief with
-      several modes, or flat on the part of a forest no miss has ruled out, has its shape here,
-      the map of where a target can still be that a non-myopic planner plans over.
     - ``time_feature=True``: the share of the episode still to come,
       ``(max_steps - episode_step) / max_steps`` in [0, 1]: +1. The episode is truncated at
       ``max_steps``, so how much the next moves are worth depends on it.
 
     In a world with obstacles or limited sensing (``world=True``; :func:`make_env` sets it from
-    ``env.world``) three more parts come after the belief statistics and before the belief
-    grid and the time feature: per target the ``detected`` flag (0 or 1), then per target
+    ``env.world``) three more parts come after the belief statistics and before the time
+    feature: per target the ``detected`` flag (0 or 1), then per target
     ``steps_since_detection``, then the range finder's ``num_rays`` readings: +2m + D in all.
     A missed target's measurement entries are 0 (its (cos, sin) pair too, which no bearing
     gives). With ``normalize`` the steps are divided by ``max_steps + 1`` (their cap, so 1 =
@@ -255,8 +232,6 @@ class MultimodalObservation(_TdTransform):
             checked). ``world=False`` on a world env gives the vector without them.
         num_rays: D, the range finder's number of directions (0: no range finder).
         max_range: the env's ``max_range`` (None: the range finder reaches the walls).
-        belief_grid: n, the side of the blocks' grid of the belief-mass part (0: none); it must
-            divide the env's ``grid_size``.
 
     ``normalize=False, bearing_encoding="angle"`` gives the paper's raw vector. The spec is
     ``Bounded`` when every part is (bearings, a clamped robot), else ``Unbounded`` (ranges are
@@ -276,7 +251,6 @@ class MultimodalObservation(_TdTransform):
         world: bool = False,
         num_rays: int = 8,
         max_range: float | None = None,
-        belief_grid: int = 0,
         out_key: str = "observation",
     ):
         if sensor not in SENSORS:
@@ -293,9 +267,8 @@ class MultimodalObservation(_TdTransform):
         bad_range = not isinstance(max_range, (int, float)) or isinstance(max_range, bool)
         if max_range is not None and (bad_range or not math.isfinite(max_range) or max_range <= 0):
             raise ValueError(f"max_range must be None or a finite number > 0, got {max_range!r}")
-        self.belief_grid = _check_belief_grid(belief_grid)
         in_keys = ["robot_position", "measurement", "target_estimate"]
-        if belief_stats or self.belief_grid:
+        if belief_stats:
             in_keys.append("log_belief")
         if world:
             in_keys += ["obstacles", "detected", "steps_since_detection"]
@@ -320,7 +293,7 @@ class MultimodalObservation(_TdTransform):
     def observation_size(self, num_targets: int) -> int:
         """Length of the vector for ``num_targets`` targets (see the class docstring)."""
         per_target = (4 if self.cossin else 3) + (len(BELIEF_STATS) if self.belief_stats else 0)
-        per_target += (2 if self.world else 0) + self.belief_grid**2
+        per_target += 2 if self.world else 0
         return 2 + per_target * num_targets + self.num_rays + int(self.time_feature)
 
     def ray_cap(self) -> float:
@@ -365,9 +338,6 @@ class MultimodalObservation(_TdTransform):
             parts.append(_belief_stats(next_tensordict, self.area_size, self.normalize))
         if self.world:
             parts += self._world_parts(next_tensordict, pos)
-        if self.belief_grid:
-            mass = belief_grid_mass(next_tensordict["log_belief"], self.belief_grid)
-            parts.append(mass.flatten(-2))
         if self.time_feature:
             parts.append(_time_left(next_tensordict["episode_step"], self.max_steps))
         next_tensordict.set(self.out_keys[0], torch.cat(parts, -1))
@@ -402,14 +372,6 @@ class MultimodalObservation(_TdTransform):
             top_rays = 1.0 if self.normalize else self.ray_cap()
             low += [0.0] * (2 * m + self.num_rays)
             high += [1.0] * m + [top_steps] * m + [top_rays] * self.num_rays
-        if self.belief_grid:
-            G = observation_spec["log_belief"].shape[-1]
-            if G % self.belief_grid:
-                raise ValueError(
-                    f"belief_grid must divide the env's grid_size {G}, got {self.belief_grid}"
-                )
-            width = m * self.belief_grid**2
-            low, high = low + [0.0] * width, high + [1.0] * width
         if self.time_feature:
             low, high = low + [0.0], high + [1.0]
         low, high = torch.tensor(low), torch.tensor(high)
@@ -675,7 +637,6 @@ def observation_transforms(
     world_obs: bool = False,
     num_rays: int = 8,
     max_range: float | None = None,
-    belief_grid: int = 0,
 ) -> list:
     """The transforms that turn the env's beliefs into the policy's observation, in order:
     :class:`MultimodalObservation`, or :class:`BeliefImage` (and :class:`TimeLeft` with
@@ -685,8 +646,7 @@ def observation_transforms(
     a tensordict of beliefs. Every option is required: the defaults are :func:`make_env`'s (a
     model's own are :meth:`~activeloc.models.ModelSpec.observation_kwargs`), except the world's:
     ``world_obs`` (default False) adds the world's parts to the image and the vector, with
-    ``num_rays`` range-finder directions and the env's ``max_range``; ``belief_grid`` (default
-    0) is the vector's belief-mass part."""
+    ``num_rays`` range-finder directions and the env's ``max_range``."""
     if vector and obs != "image":
         raise ValueError(f"vector=True adds the multimodal vector to obs='image', got obs={obs!r}")
     if obs == "multimodal" or vector:
@@ -701,7 +661,6 @@ def observation_transforms(
             world=world_obs,
             num_rays=num_rays,
             max_range=max_range,
-            belief_grid=belief_grid,
         )
         if obs == "multimodal":
             return [vec]
@@ -728,7 +687,6 @@ def make_env(
     vector: bool = False,
     world_obs: bool | None = None,
     num_rays: int = 8,
-    belief_grid: int = 0,
     pixels: bool = False,
     pixels_size=128,
     pixels_show_truth: bool = False,
@@ -750,8 +708,7 @@ def make_env(
     In a world (``env.world``: obstacles or limited sensing) the image gains the obstacle
     channel and the vector the detections and ``num_rays`` range-finder readings;
     ``world_obs`` (default None: ``env.world``) says whether to add them (False on a world
-    gives the empty square's observation, True without one is an error). ``belief_grid=n``
-    appends each target's belief mass on n x n blocks to the vector (:func:`belief_grid_mass`).
+    gives the empty square's observation, True without one is an error).
     """
     if obs not in OBS_KINDS:
         raise ValueError(f"obs must be one of {list(OBS_KINDS)}, got {obs!r}")
@@ -782,7 +739,6 @@ def make_env(
         world_obs=world_obs,
         num_rays=num_rays,
         max_range=p.max_range,
-        belief_grid=belief_grid,
     )
     if pixels:
         parts.append(RenderPixels(p.area_size, pixels_size, show_truth=pixels_show_truth))

@@ -221,30 +221,3 @@ def test_an_image_actor_with_per_target_inputs_refuses_another_m_or_sensor(tmp_p
     path = save_checkpoint(actor_checkpoint(plain)[0], tmp_path / "plain.pt")
     four = ActiveLocalizationEnv(num_targets=4, grid_size=16, max_steps=5)
     assert load_actor(path, four)(four.reset())["action"].shape == (1,)
-
-
-def test_a_belief_grid_actor_round_trips_and_runs_through_the_evaluation_cli(tmp_path, capsys):
-    # A forest actor reading the belief on 4 x 4 blocks: the loaded policy computes the same
-    # vector from the plain env's keys, refuses a grid the blocks do not divide, and the
-    # evaluation CLI scores it.
-    world = dict(num_obstacles=4, max_range=8.0, line_of_sight=True)
-    spec = ModelSpec(
-        obs="multimodal", num_targets=2, max_steps=6, belief_grid=4, world_obs=True, max_range=8.0
-    )
-    state, actor = actor_checkpoint(spec)
-    state["config"] = {"env": {"sensor": "bearing", "num_targets": 2, "grid_size": 24}}
-    save_checkpoint(state, tmp_path / "a.pt")
-    kw = dict(num_targets=2, grid_size=24, max_steps=6, batch_size=(3,), seed=5, **world)
-    tenv = make_env("multimodal", **spec.observation_kwargs(), **kw)
-    expected = actor(tenv.reset())["action"]
-    env = ActiveLocalizationEnv(**kw)
-    policy = load_actor(tmp_path / "a.pt", env)
-    torch.testing.assert_close(policy(env.reset().exclude("target_position"))["action"], expected)
-    with pytest.raises(CheckpointError, match="do not divide the env's grid_size=30"):
-        load_actor(tmp_path / "a.pt", ActiveLocalizationEnv(**{**kw, "grid_size": 30}))
-    from activeloc.evaluate import main
-
-    args = "--policy checkpoint --num-targets 2 --grid-size 24 --max-steps 6 --episodes 2"
-    args += " --env num_obstacles=4 --env max_range=8 --env line_of_sight=true --json"
-    assert main([*args.split(), "--checkpoint", str(tmp_path / "a.pt")]) in (0, None)
-    assert '"final_error_mean"' in capsys.readouterr().out

@@ -193,10 +193,6 @@ def test_resnet34_encoder_takes_one_channel_and_runs_under_td3_vmap():
         ({"obs": "multimodal", "actor_net": "target_sum", "heading": "tanh"}, "model.actor_net"),
         ({"heading_bins": 2}, "model.heading_bins"),
         ({"activation": "gelu"}, "model.activation"),
-        ({"obs": "multimodal", "belief_grid": -2}, "model.belief_grid"),
-        ({"obs": "multimodal", "belief_grid": 2.0}, "model.belief_grid"),
-        ({"obs": "image", "vector": False, "belief_grid": 4}, "model.belief_grid"),
-        ({"obs": "multimodal", "actor_net": "target_sum", "belief_grid": 4}, "model.actor_net"),
     ],
 )
 def test_model_spec_rejects_bad_values_naming_the_field(kwargs, field):

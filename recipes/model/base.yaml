@@ -10,5 +10,3 @@ belief_stats: true  # + per target the belief's mean, std (x, y), correlation an
                     # actor then runs for this num_targets only
 time_feature: true  # + the remaining episode time (max_steps - step) / max_steps
 num_rays: 8  # in a world (obstacles or limited sensing): range-finder directions in the vector
-belief_grid: 0  # the vector: + each target's belief mass on the area's n x n blocks (0: none;
-                # n must divide env.grid_size); the shape of a spread belief, e.g. 8 in a forest
