@@ -7,5 +7,9 @@ set -euo pipefail
 cd "$(dirname "$0")/../../.."
 run() { OUT=docs/data/forest bash benchmarks/learned_rows.sh "$@"; }
 run distill forest_dense_bearing_m2 0                      # DAgger from Lookahead, 48k frames
-run distill distill_forest_grid_lookahead_bearing_m2 0     # the same + the 8 x 8 belief grid
+run distill forest_dense_bearing_m2 1
+run distill forest_dense_bearing_m2 2
+run distill forest_dense_range_m2 0                        # the same in the dense range m = 2 cell
 run td3_multimodal finetune_forest_dense_bearing_m2 0      # TD3 from the first one, 48k frames
+run td3_multimodal finetune_forest_dense_bearing_m2 1 -- \
+    init_from=runs/learned/forest_dense_bearing_m2_s1/checkpoints/last.pt
