@@ -15,3 +15,4 @@ run td3_multimodal finetune_forest_dense_bearing_m2 1 -- \
     init_from=runs/learned/forest_dense_bearing_m2_s1/checkpoints/last.pt
 run td3_multimodal finetune_forest_dense_bearing_m2 2 -- \
     init_from=runs/learned/forest_dense_bearing_m2_s2/checkpoints/last.pt
+run td3_multimodal finetune_forest_dense_range_m2 0        # TD3 from forest_dense_range_m2 seed 0
