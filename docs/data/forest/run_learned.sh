@@ -10,9 +10,15 @@ run distill forest_dense_bearing_m2 0                      # DAgger from Lookahe
 run distill forest_dense_bearing_m2 1
 run distill forest_dense_bearing_m2 2
 run distill forest_dense_range_m2 0                        # the same in the dense range m = 2 cell
+run distill forest_dense_range_m2 1
+run distill forest_dense_range_m2 2
 run td3_multimodal finetune_forest_dense_bearing_m2 0      # TD3 from the first one, 48k frames
 run td3_multimodal finetune_forest_dense_bearing_m2 1 -- \
     init_from=runs/learned/forest_dense_bearing_m2_s1/checkpoints/last.pt
 run td3_multimodal finetune_forest_dense_bearing_m2 2 -- \
     init_from=runs/learned/forest_dense_bearing_m2_s2/checkpoints/last.pt
 run td3_multimodal finetune_forest_dense_range_m2 0        # TD3 from forest_dense_range_m2 seed 0
+run td3_multimodal finetune_forest_dense_range_m2 1 -- \
+    init_from=runs/learned/forest_dense_range_m2_s1/checkpoints/last.pt
+run td3_multimodal finetune_forest_dense_range_m2 2 -- \
+    init_from=runs/learned/forest_dense_range_m2_s2/checkpoints/last.pt
