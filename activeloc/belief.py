@@ -653,7 +653,7 @@ def _argmax_cells(x: torch.Tensor, centroid: bool = False):
     G = x.shape[-1]
     where = shared.reshape(-1).nonzero().squeeze(-1)
     mean_row, mean_col = _mean_peak_cells(x.reshape(-1, G, G)[where], peak.reshape(-1)[where])
-    row, col = row.to(dtype).reshape(-1).clone(), col.to(dtype).reshape(-1).clone()
+    row, col = row.reshape(-1).to(dtype), col.reshape(-1).to(dtype)  # int -> float: new tensors
     row[where], col[where] = mean_row.to(dtype), mean_col.to(dtype)
     return row.view(peak.shape), col.view(peak.shape), peak
 
